@@ -106,6 +106,16 @@ class Home:
     rooms: list[Room] = field(default_factory=list)
     objects: list[ObjectInstance] = field(default_factory=list)
     wall_height: float = 2.5
+    # Added by the world module (lanav.sim.homes); optional so hand-built test homes stay valid.
+    # palette_secondary: float32 [M, 3], the second colour of patterned materials (stripes, checker);
+    #     equal to ``palette`` for solid materials. None: use ``palette`` for both.
+    palette_secondary: np.ndarray | None = None
+    # room_map: int16 [nz, nx], index into ``rooms`` for floor / furniture / object cells (door
+    #     openings belong to one of their two rooms), -1 for walls and outside. None if unknown.
+    room_map: np.ndarray | None = None
+    # generation_info: how the home was built (style parameters, counts of placed and unplaced
+    #     furniture / objects, wall thickness, corridor share); JSON-serialisable.
+    generation_info: dict = field(default_factory=dict)
 
     @property
     def shape(self) -> tuple[int, int]:
