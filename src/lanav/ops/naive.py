@@ -1,0 +1,78 @@
+"""The oracle: recurrences written directly from the equations, one row, head and token at a time.
+
+Deliberately slow and simple (Python loops over b, h, t; vectors, no batching tricks), computed in the
+inputs' dtype promoted to at least float32. Tests compare every fast form against these.
+
+Gated delta rule (per head; S is K x V; q already scaled), paper S1 / Sec. WSLA:
+    S <- 0 if episode_start[t];  S <- exp(g_t) S;  u = beta_t (v_t - S^T k_t);  S <- S + k_t u^T;  o_t = S^T q_t
+Linear attention (paper S1, Linear Transformer; phi already applied by the caller):
+    A <- A + k_t v_t^T;  r <- r + k_t;  o_t = A^T q_t / max(q_t^T r, 1e-6)   (unnormalised: o_t = A^T q_t)
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+
+def _work_dtype(x: Tensor) -> torch.dtype:
+    return torch.promote_types(x.dtype, torch.float32)
+
+
+def naive_gated_delta_rule(q: Tensor, k: Tensor, v: Tensor, g: Tensor | None, beta: Tensor, scale: float | None = None,
+                           initial_state: Tensor | None = None, episode_start: Tensor | None = None
+                           ) -> tuple[Tensor, Tensor]:
+    """q, k [B,T,H,K]; v [B,T,H,V]; g (log decay; None = no decay), beta [B,T,H]; initial_state [B,H,K,V];
+    episode_start bool [B,T]. Returns (o [B,T,H,V] in the work dtype, final state [B,H,K,V])."""
+    B, T, H, K = q.shape
+    V = v.shape[-1]
+    dt = _work_dtype(q)
+    scale = K ** -0.5 if scale is None else scale
+    o = torch.zeros(B, T, H, V, dtype=dt)
+    final = torch.zeros(B, H, K, V, dtype=dt)
+    for b in range(B):
+        for h in range(H):
+            S = torch.zeros(K, V, dtype=dt) if initial_state is None else initial_state[b, h].to(dt).clone()
+            for t in range(T):
+                if episode_start is not None and bool(episode_start[b, t]):
+                    S = torch.zeros(K, V, dtype=dt)
+                if g is not None:
+                    S = torch.exp(g[b, t, h].to(dt)) * S
+                kt = k[b, t, h].to(dt)
+                err = v[b, t, h].to(dt) - S.T @ kt
+                S = S + beta[b, t, h].to(dt) * torch.outer(kt, err)
+                o[b, t, h] = S.T @ (q[b, t, h].to(dt) * scale)
+            final[b, h] = S
+    return o, final
+
+
+def naive_linear_attn(q: Tensor, k: Tensor, v: Tensor, scale: float = 1.0, initial_state: Tensor | None = None,
+                      episode_start: Tensor | None = None, normalize: bool = True) -> tuple[Tensor, Tensor]:
+    """q, k [B,T,H,K] (feature map already applied); v [B,T,H,V]. State: [B,H,K,V+1] (A, then r as the
+    last column) when normalize, else [B,H,K,V]. Returns (o [B,T,H,V], final state)."""
+    B, T, H, K = q.shape
+    V = v.shape[-1]
+    dt = _work_dtype(q)
+    W = V + 1 if normalize else V
+    o = torch.zeros(B, T, H, V, dtype=dt)
+    final = torch.zeros(B, H, K, W, dtype=dt)
+    for b in range(B):
+        for h in range(H):
+            if initial_state is None:
+                A, r = torch.zeros(K, V, dtype=dt), torch.zeros(K, dtype=dt)
+            else:
+                A, r = initial_state[b, h, :, :V].to(dt).clone(), torch.zeros(K, dtype=dt)
+                if normalize:
+                    r = initial_state[b, h, :, V].to(dt).clone()
+            for t in range(T):
+                if episode_start is not None and bool(episode_start[b, t]):
+                    A, r = torch.zeros(K, V, dtype=dt), torch.zeros(K, dtype=dt)
+                kt, qt = k[b, t, h].to(dt), q[b, t, h].to(dt) * scale
+                A = A + torch.outer(kt, v[b, t, h].to(dt))
+                r = r + kt
+                num = A.T @ qt
+                o[b, t, h] = num / torch.clamp(qt @ r, min=1e-6) if normalize else num
+            final[b, h, :, :V] = A
+            if normalize:
+                final[b, h, :, V] = r
+    return o, final
