@@ -1,0 +1,55 @@
+"""DAgger (stage 1): the student drives, the expert labels; loss -log pi(a_expert).
+
+Collection (``Collector.collect(need_expert=True, beta=...)``) executes the student's sampled
+action, or with probability ``beta`` the expert's (OVON: beta = 0), and stores the expert's action
+for every step. The update re-runs the policy over whole env rows from the stored backbone state
+and minimises the expert actions' negative log-likelihood (optionally minus an entropy bonus).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import torch
+from torch import Tensor
+
+from lanav.train.update import minibatch_updates
+
+
+@dataclass
+class DAggerSettings:
+    epochs: int = 1
+    num_minibatches: int = 2
+    entropy_coef: float = 0.0
+    max_grad_norm: float = 0.2
+    beta: float = 0.0              # P(execute the expert's action) at update 0
+    beta_decay_updates: int = 0    # linear decay of beta to 0 over this many updates (0: constant)
+    expert: str = "teacher"        # "teacher" (exploring, OVON's) or "oracle" (shortest path)
+
+
+def dagger_loss(log_prob_expert: Tensor, entropy: Tensor, mask: Tensor, entropy_coef: float) -> tuple[Tensor, dict[str, Tensor]]:
+    """Mean of -log pi(a_expert) over ``mask`` minus ``entropy_coef`` x mean entropy (all [B, T])."""
+    m = mask.to(log_prob_expert.dtype)
+    n = m.sum().clamp_min(1.0)
+    nll = -(log_prob_expert * m).sum() / n
+    ent = (entropy * m).sum() / n
+    loss = nll - entropy_coef * ent
+    return loss, dict(nll=nll.detach(), entropy=ent.detach())
+
+
+def dagger_update(policy, optimizer: torch.optim.Optimizer, buffer, cfg: DAggerSettings, autocast: bool = False,
+                  reduce_grads: Callable[[], None] | None = None, generator: torch.Generator | None = None,
+                  timings: dict[str, float] | None = None) -> dict[str, float]:
+    def loss_fn(b: dict, idx: Tensor):
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
+            log_prob, entropy, _ = policy.evaluate_actions(b["inputs"], b["state0"], b["episode_start"], b["expert"])
+        loss, parts = dagger_loss(log_prob.float(), entropy.float(), b["valid"], cfg.entropy_coef)
+        # how often the student's executed action already agreed with the expert
+        with torch.no_grad():
+            agree = ((b["actions"] == b["expert"]).float() * b["valid"]).sum() / b["valid"].sum().clamp_min(1)
+        parts["expert_agreement"] = agree
+        return loss, parts
+
+    return minibatch_updates(buffer, loss_fn, optimizer, cfg.epochs, min(cfg.num_minibatches, buffer.num_envs),
+                             cfg.max_grad_norm, reduce_grads, generator, timings)

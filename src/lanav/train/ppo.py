@@ -1,0 +1,101 @@
+"""PPO (clipped surrogate, GAE) over a stored rollout, minibatches of whole env rows.
+
+    adv, ret = compute_gae(rewards, values, dones, gamma, lam)          # [N, T] each
+    stats = ppo_update(policy, optimizer, buffer, cfg, ...)
+
+Per minibatch the policy re-runs ``evaluate_actions`` over [rows, T] from the stored ``state0``
+(the backbone's chunked ``forward``, not its token loop), so the ratio at an untouched policy is
+exactly 1 (tested). Truncated episodes are treated as ended (no bootstrap from the final obs, which
+the auto-resetting env does not return), as habitat-baselines does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import torch
+from torch import Tensor
+
+from lanav.train.update import minibatch_updates
+
+
+@dataclass
+class PPOSettings:
+    """OVON / habitat-baselines values (ovon-and-habitat.md)."""
+
+    clip: float = 0.2
+    epochs: int = 1
+    num_minibatches: int = 2
+    value_coef: float = 0.5
+    entropy_coef: float = 0.01
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    max_grad_norm: float = 0.2
+    clip_value_loss: bool = True
+    normalize_advantage: bool = True
+
+
+def compute_gae(rewards: Tensor, values: Tensor, dones: Tensor, gamma: float, lam: float) -> tuple[Tensor, Tensor]:
+    """Generalised advantage estimation.
+
+    Args:
+        rewards [N, T]; values [N, T + 1] (the last column bootstraps the obs after step T-1);
+        dones [N, T] bool: action t ended the episode, so V(s_{t+1}) is not used.
+    Returns:
+        advantages [N, T], returns [N, T] (= advantages + values[:, :T]).
+    """
+    N, T = rewards.shape
+    if values.shape != (N, T + 1) or dones.shape != (N, T):
+        raise ValueError(f"compute_gae: rewards {tuple(rewards.shape)} needs values [N, T+1] and dones [N, T], "
+                         f"got {tuple(values.shape)} and {tuple(dones.shape)}")
+    notdone = (~dones).to(values.dtype)
+    adv = torch.zeros_like(values[:, :T])
+    last = torch.zeros_like(values[:, 0])
+    for t in reversed(range(T)):
+        delta = rewards[:, t] + gamma * values[:, t + 1] * notdone[:, t] - values[:, t]
+        last = delta + gamma * lam * notdone[:, t] * last
+        adv[:, t] = last
+    return adv, adv + values[:, :T]
+
+
+def ppo_loss(new_log_prob: Tensor, old_log_prob: Tensor, adv: Tensor, new_value: Tensor, old_value: Tensor,
+             ret: Tensor, entropy: Tensor, mask: Tensor, cfg: PPOSettings) -> tuple[Tensor, dict[str, Tensor]]:
+    """Clipped PPO objective averaged over ``mask`` (all [B, T]); returns (loss, parts)."""
+    m = mask.to(new_log_prob.dtype)
+    n = m.sum().clamp_min(1.0)
+    ratio = torch.exp(new_log_prob - old_log_prob)
+    surr = torch.min(ratio * adv, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * adv)
+    policy_loss = -(surr * m).sum() / n
+    if cfg.clip_value_loss:
+        v_clipped = old_value + (new_value - old_value).clamp(-cfg.clip, cfg.clip)
+        v_err = torch.max((new_value - ret) ** 2, (v_clipped - ret) ** 2)
+    else:
+        v_err = (new_value - ret) ** 2
+    value_loss = 0.5 * (v_err * m).sum() / n
+    ent = (entropy * m).sum() / n
+    loss = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * ent
+    with torch.no_grad():
+        clip_frac = (((ratio - 1).abs() > cfg.clip).to(m.dtype) * m).sum() / n
+        approx_kl = (((ratio - 1) - torch.log(ratio)) * m).sum() / n
+    return loss, dict(policy_loss=policy_loss.detach(), value_loss=value_loss.detach(), entropy=ent.detach(),
+                      clip_frac=clip_frac, approx_kl=approx_kl)
+
+
+def ppo_update(policy, optimizer: torch.optim.Optimizer, buffer, cfg: PPOSettings, autocast: bool = False,
+               reduce_grads: Callable[[], None] | None = None, generator: torch.Generator | None = None,
+               timings: dict[str, float] | None = None) -> dict[str, float]:
+    """``cfg.epochs`` passes over ``buffer`` in ``cfg.num_minibatches`` minibatches of env rows."""
+    adv, ret = compute_gae(buffer.rewards, buffer.values, buffer.dones, cfg.gamma, cfg.gae_lambda)
+    if cfg.normalize_advantage:
+        v = buffer.valid
+        adv = (adv - adv[v].mean()) / (adv[v].std() + 1e-5)
+
+    def loss_fn(b: dict, idx: Tensor):
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
+            log_prob, entropy, value = policy.evaluate_actions(b["inputs"], b["state0"], b["episode_start"], b["actions"])
+        return ppo_loss(log_prob.float(), b["log_probs"], adv[idx], value.float(), b["values"], ret[idx],
+                        entropy.float(), b["valid"], cfg)
+
+    return minibatch_updates(buffer, loss_fn, optimizer, cfg.epochs, min(cfg.num_minibatches, buffer.num_envs),
+                             cfg.max_grad_norm, reduce_grads, generator, timings)

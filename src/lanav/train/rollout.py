@@ -1,0 +1,195 @@
+"""Rollout storage and collection: N vectorised envs stepped for ``T`` (= context length l) steps.
+
+    buffer = RolloutBuffer(num_envs, T)
+    state, obs = collect(policy, env, buffer, state, obs, ...)   # fills buffer, returns carried state
+
+What is stored (all batch-first, row = environment, column = step, so a minibatch of whole rows
+is ``buffer.rows(idx)`` and the update re-runs ``backbone.forward`` over [rows, T]):
+
+    inputs[k]      [N, T, ...]  the policy's per-step inputs (``policy.prepare(obs)``: uint8 RGB or
+                                frozen image features, cached goal embeddings, previous action)
+    episode_start  [N, T] bool  token t of row n begins an episode (prev_action == -1 in the obs)
+    actions        [N, T] int64 executed actions          expert [N, T] the expert's actions
+    log_probs      [N, T]       log pi(action) at collection   values [N, T + 1] (last: bootstrap)
+    rewards, dones [N, T]       dones[n, t]: the episode ended by action t (terminated or truncated)
+    state0         State        the backbone state BEFORE step 0 (detached)
+
+``state0`` is what makes the update exact: the backbone state (recurrent matrices, or the KV
+window of the Transformer) is carried across rollout boundaries, detached, and the update starts
+``backbone.forward`` from it, so token t sees the same history the actor saw at collection time.
+
+Variable Experience Rollout (VER) can follow without changing the update: VER lets each env
+contribute a different number of steps per rollout; store per-row lengths, pad rows to the longest
+one with ``valid`` = False, and mask the losses with ``valid`` (the update already averages over a
+mask, see ``RolloutBuffer.valid``); the state carried for a row is the one after its last valid step.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from lanav.backbones.state import State
+
+EPISODE_METRICS = ("success", "spl", "soft_spl", "distance_to_goal", "num_steps")
+
+
+class ActorCritic(Protocol):
+    """What the trainer needs from a policy (LANavPolicy implements it)."""
+
+    def prepare(self, obs: dict[str, Any]) -> dict[str, Tensor]: ...
+    def initial_state(self, batch_size: int) -> State: ...
+    def act(self, inputs: dict[str, Tensor], state: State, episode_start: Tensor,
+            deterministic: bool = False): ...  # -> (action [N], log_prob [N], value [N], state)
+    def evaluate_actions(self, inputs: dict[str, Tensor], state: State, episode_start: Tensor,
+                         actions: Tensor): ...  # -> (log_prob [B,T], entropy [B,T], value [B,T])
+
+
+@dataclass
+class RolloutBuffer:
+    num_envs: int
+    length: int
+    inputs: dict[str, Tensor] = field(default_factory=dict)
+    state0: State | None = None
+
+    def __post_init__(self) -> None:
+        N, T = self.num_envs, self.length
+        if N < 1 or T < 1:
+            raise ValueError(f"rollout needs num_envs >= 1 and length >= 1, got {N} and {T}")
+        self.episode_start = torch.zeros(N, T, dtype=torch.bool)
+        self.actions = torch.zeros(N, T, dtype=torch.long)
+        self.expert = torch.zeros(N, T, dtype=torch.long)
+        self.log_probs = torch.zeros(N, T)
+        self.values = torch.zeros(N, T + 1)
+        self.rewards = torch.zeros(N, T)
+        self.dones = torch.zeros(N, T, dtype=torch.bool)
+        self.valid = torch.ones(N, T, dtype=torch.bool)  # all True without VER
+
+    def store_inputs(self, t: int, inputs: dict[str, Tensor]) -> None:
+        """Write step t's inputs; storage is allocated on first use with the inputs' dtypes."""
+        for k, v in inputs.items():
+            if k not in self.inputs:
+                self.inputs[k] = torch.zeros((self.num_envs, self.length, *v.shape[1:]), dtype=v.dtype)
+            self.inputs[k][:, t] = v.detach().cpu()
+
+    def rows(self, idx: Tensor) -> dict[str, Any]:
+        """A minibatch of whole env rows (indices ``idx``), every field [len(idx), T, ...]."""
+        assert self.state0 is not None, "collect() must run before rows()"
+        return dict(
+            inputs={k: v[idx] for k, v in self.inputs.items()}, state0=self.state0[idx],
+            episode_start=self.episode_start[idx], actions=self.actions[idx], expert=self.expert[idx],
+            log_probs=self.log_probs[idx], values=self.values[idx, :-1], valid=self.valid[idx],
+        )
+
+
+class EpisodeStats:
+    """Metrics of finished episodes (from the env's ``info`` at ``_final`` rows), drained at log time."""
+
+    def __init__(self) -> None:
+        self.values: dict[str, list[float]] = defaultdict(list)
+
+    def record(self, info: dict[str, Any], returns: np.ndarray | None = None) -> None:
+        final = np.asarray(info.get("_final", np.zeros(0, bool)), dtype=bool)
+        if not final.any():
+            return
+        for k in EPISODE_METRICS:
+            if k in info:
+                self.values[k].extend(np.asarray(info[k], dtype=np.float64)[final].tolist())
+        if returns is not None:
+            self.values["return"].extend(returns[final].tolist())
+
+    @property
+    def count(self) -> int:
+        return len(self.values.get("success", []))
+
+    def drain(self) -> dict[str, float]:
+        out = {k: float(np.mean(v)) for k, v in self.values.items() if v}
+        out["episodes"] = float(self.count)
+        self.values = defaultdict(list)
+        return out
+
+
+@dataclass
+class Collector:
+    """Steps the envs for one rollout; keeps what crosses rollout boundaries (obs, state, returns).
+
+    Args:
+        policy: an ``ActorCritic``; env: an OVONVectorEnv-like vector env (same-step auto-reset).
+        need_expert: query ``env.expert_action`` every step (DAgger) or not (PPO).
+        beta: probability of executing the expert's action instead of the student's sample.
+        rng: numpy Generator for the beta coin flips (saved with checkpoints).
+    """
+
+    policy: Any
+    env: Any
+    expert_kind: str = "teacher"
+    autocast: bool = False
+    obs: dict[str, Any] | None = None
+    state: State | None = None
+    ep_return: np.ndarray | None = None
+    timings: dict[str, float] = field(default_factory=lambda: defaultdict(float))
+
+    def reset(self, seed: int | None = None) -> None:
+        """Fresh episodes in every env and a fresh backbone state."""
+        self.obs = self.env.reset(seed=seed) if seed is not None else self.env.reset()
+        if isinstance(self.obs, tuple):  # gymnasium-style (obs, info)
+            self.obs = self.obs[0]
+        self.state = self.policy.initial_state(self.env.num_envs)
+        self.ep_return = np.zeros(self.env.num_envs)
+
+    def collect(self, buffer: RolloutBuffer, stats: EpisodeStats, need_expert: bool, beta: float = 0.0,
+                rng: np.random.Generator | None = None) -> None:
+        import time
+
+        if self.obs is None:
+            self.reset()
+        buffer.state0 = self.state.detach()
+        state = buffer.state0
+        tm = self.timings
+        for t in range(buffer.length):
+            t0 = time.perf_counter()
+            inputs = self.policy.prepare(self.obs)
+            start = torch.as_tensor(np.asarray(self.obs["prev_action"]) < 0)
+            t1 = time.perf_counter()
+            with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.autocast):
+                action, log_prob, value, state = self.policy.act(inputs, state, start)
+            t2 = time.perf_counter()
+            executed = action
+            if need_expert:
+                expert = torch.as_tensor(self.env.expert_action(self.expert_kind), dtype=torch.long)
+                buffer.expert[:, t] = expert
+                if beta > 0.0:
+                    coin = torch.as_tensor(rng.random(buffer.num_envs) < beta)
+                    executed = torch.where(coin, expert, action)
+            buffer.store_inputs(t, inputs)
+            buffer.episode_start[:, t] = start
+            buffer.actions[:, t] = executed
+            # rows where beta swapped in the expert's action keep the sample's log-prob; they only
+            # occur in DAgger, whose loss does not use log_probs
+            buffer.log_probs[:, t] = log_prob.float()
+            buffer.values[:, t] = value.float()
+            t3 = time.perf_counter()
+            self.obs, reward, term, trunc, info = self.env.step(executed.numpy())
+            t4 = time.perf_counter()
+            done = np.asarray(term, bool) | np.asarray(trunc, bool)
+            buffer.rewards[:, t] = torch.as_tensor(np.asarray(reward, np.float32))
+            buffer.dones[:, t] = torch.as_tensor(done)
+            self.ep_return += np.asarray(reward, np.float64)
+            stats.record(info, self.ep_return)
+            self.ep_return[done] = 0.0
+            tm["prepare"] += t1 - t0
+            tm["act"] += t2 - t1
+            tm["sim"] += (t4 - t3) + (t3 - t2 if need_expert else 0.0)
+        # bootstrap value of the obs after the last step (the state is not advanced by it: it is
+        # discarded, the next rollout re-acts from ``state``)
+        with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.autocast):
+            inputs = self.policy.prepare(self.obs)
+            start = torch.as_tensor(np.asarray(self.obs["prev_action"]) < 0)
+            _, _, last_value, _ = self.policy.act(inputs, state, start)
+        buffer.values[:, -1] = last_value.float()
+        self.state = state.detach()
