@@ -38,9 +38,9 @@ class EpisodeRecord:
     collisions: int = 0
 
     @property
-    def key(self) -> tuple[str, str]:
-        """Unique id of the episode across splits."""
-        return (self.split, self.episode_id)
+    def key(self) -> tuple[str, str, str]:
+        """Unique id of the episode across splits (OVON's ids are only unique within a scene file)."""
+        return (self.split, self.scene_id, self.episode_id)
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -101,7 +101,7 @@ def read_records(path: str | Path) -> tuple[list[EpisodeRecord], int]:
     text = path.read_text(encoding="utf-8")
     lines = text.split("\n")
     out: list[EpisodeRecord] = []
-    seen: set[tuple[str, str]] = set()
+    seen: set[tuple[str, str, str]] = set()
     dropped = 0
     for i, line in enumerate(lines):
         if not line.strip():
