@@ -1,0 +1,175 @@
+"""DeltaNet and Gated DeltaNet token mixers (paper S1), on ``lanav.ops``' chunked / recurrent kernels.
+
+Per layer input z (already RMS-normed by the block), H heads, dk = dv = d / H:
+    q, k = L2norm(SiLU(W_q z)), L2norm(SiLU(W_k z))       (per head; L2norm x = x / sqrt(sum x^2 + 1e-6))
+    v    = W_v z
+    DeltaNet:        beta = sigmoid(W_beta z)  (no bias, S1), no decay (g = 0)
+    Gated DeltaNet:  g = -exp(A_log) * softplus(W_a z + dt_bias), beta = sigmoid(W_beta z + b_beta)  (S1 eq.
+                     gdn-gates, computed in float32); gamma = exp(g)
+    kernel: the (gated) delta rule with scale dk^-1/2, state S [B, H, dk, dv] (see lanav.ops.gated_delta_rule)
+    Gated DeltaNet output: RMSNorm(o) * SiLU(W_g z) per head (S1 eq. gdn-output-gate), then W_o.
+    DeltaNet output (our choice; S1 is silent): RMSNorm(o) per head with a learned weight and no gate, as fla's
+    DeltaNet layer does when its gate is off, then W_o.
+With ``use_short_conv`` q, k, v first go through a causal depthwise conv (kernel 4) with SiLU; its SiLU
+replaces the SiLU on q and k (as fla), and v is the conv output.
+
+State keys: ``S`` [B, H, dk, dv] (float32, or float64 for float64), plus ``conv_*`` with the short conv.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from lanav.layers.short_conv import QKVInput
+from lanav.ops import chunk_gated_delta_rule, fused_recurrent_gated_delta_rule
+
+
+def l2norm(x: Tensor, eps: float = 1e-6) -> Tensor:
+    """x / sqrt(sum(x^2, -1) + eps) (fla's form, not F.normalize's clamp)."""
+    return x * torch.rsqrt(x.pow(2).sum(-1, keepdim=True) + eps)
+
+
+def state_dtype(dtype: torch.dtype) -> torch.dtype:
+    """Recurrent states are at least float32."""
+    return torch.promote_types(dtype, torch.float32)
+
+
+def split_heads(x: Tensor, heads: int) -> Tensor:
+    """[..., heads * d] -> [..., heads, d]."""
+    return x.view(*x.shape[:-1], heads, x.shape[-1] // heads)
+
+
+class HeadRMSNorm(nn.Module):
+    """RMSNorm over the last dim (one head's channels), weight shared by the heads; computed in >= float32."""
+
+    def __init__(self, dim: int, eps: float = 1e-5):
+        super().__init__()
+        self.eps = eps
+        self.weight = nn.Parameter(torch.ones(dim))
+
+    def forward(self, x: Tensor) -> Tensor:
+        xf = x.to(state_dtype(x.dtype))
+        y = xf * torch.rsqrt(xf.pow(2).mean(-1, keepdim=True) + self.eps)
+        return (y * self.weight.to(y.dtype)).to(x.dtype)
+
+
+class GDNGates(nn.Module):
+    """Gated DeltaNet's per-head log decay g and write strength beta from z (S1 eq. gdn-gates).
+
+    Init as fla: A ~ U(0, 16), A_log = log A; dt = exp(U(log 1e-3, log 1e-1)) clamped >= 1e-4,
+    dt_bias = softplus^-1(dt). A_log and dt_bias carry ``_no_weight_decay = True``.
+    """
+
+    def __init__(self, d_model: int, n_gates: int, beta_bias: bool = True):
+        super().__init__()
+        self.n_gates = n_gates
+        self.a_proj = nn.Linear(d_model, n_gates, bias=False)
+        self.b_proj = nn.Linear(d_model, n_gates, bias=beta_bias)
+        A = torch.empty(n_gates).uniform_(0, 16)
+        self.A_log = nn.Parameter(torch.log(A))
+        dt = torch.exp(torch.rand(n_gates) * (math.log(0.1) - math.log(0.001)) + math.log(0.001)).clamp(min=1e-4)
+        self.dt_bias = nn.Parameter(dt + torch.log(-torch.expm1(-dt)))
+        self.A_log._no_weight_decay = True
+        self.dt_bias._no_weight_decay = True
+
+    def forward(self, z: Tensor) -> tuple[Tensor, Tensor]:
+        """z [..., D] -> (g, beta) each [..., n_gates], in float32 (float64 for float64 z)."""
+        wd = state_dtype(z.dtype)
+        a = self.a_proj(z).to(wd)
+        g = -torch.exp(self.A_log.to(wd)) * F.softplus(a + self.dt_bias.to(wd))
+        beta = torch.sigmoid(self.b_proj(z).to(wd))
+        return g, beta
+
+    def flops_per_step(self, d_model: int) -> int:
+        return 2 * d_model * 2 * self.n_gates
+
+
+class DeltaRuleMixer(nn.Module):
+    """DeltaNet (``gated=False``) or Gated DeltaNet (``gated=True``) token mixer; see the module docstring."""
+
+    def __init__(self, d_model: int, num_heads: int = 4, *, layer_idx: int = 0, gated: bool = True,
+                 use_short_conv: bool = False, conv_size: int = 4, chunk_size: int = 64, norm_eps: float = 1e-5):
+        super().__init__()
+        if d_model % num_heads != 0:
+            raise ValueError(f"d_model={d_model} must be divisible by num_heads={num_heads}")
+        self.d_model, self.num_heads, self.layer_idx = d_model, num_heads, layer_idx
+        self.head_dim = d_model // num_heads
+        self.gated = bool(gated)
+        self.chunk_size = chunk_size
+        self.qkv = QKVInput(d_model, d_model, d_model, d_model, use_short_conv, conv_size)
+        if self.gated:
+            self.gates = GDNGates(d_model, num_heads, beta_bias=True)
+            self.g_proj = nn.Linear(d_model, d_model, bias=False)
+        else:
+            self.b_proj = nn.Linear(d_model, num_heads, bias=False)
+        self.o_norm = HeadRMSNorm(self.head_dim, norm_eps)
+        self.o_proj = nn.Linear(d_model, d_model, bias=False)
+
+    @property
+    def name(self) -> str:
+        return "gated_deltanet" if self.gated else "deltanet"
+
+    def init_state(self, batch_size: int, device, dtype) -> dict[str, Tensor]:
+        H, d = self.num_heads, self.head_dim
+        state = {"S": torch.zeros(batch_size, H, d, d, device=device, dtype=state_dtype(dtype))}
+        state.update(self.qkv.init_state(batch_size, device, dtype))
+        return state
+
+    # -------------------------------------------------------------- shared pieces
+    def _features(self, z: Tensor, qkv: tuple[Tensor, Tensor, Tensor]):
+        """Projections -> per-head q, k (activated, L2-normalised), v, and the gates."""
+        q, k, v = (split_heads(x, self.num_heads) for x in qkv)
+        if not self.qkv.use_short_conv:
+            q, k = F.silu(q), F.silu(k)
+        q, k = l2norm(q), l2norm(k)
+        if self.gated:
+            g, beta = self.gates(z)
+        else:
+            g, beta = None, torch.sigmoid(self.b_proj(z).to(state_dtype(z.dtype)))
+        return q, k, v, g, beta
+
+    def _output(self, z: Tensor, o: Tensor) -> Tensor:
+        """o [..., H, dv] -> y [..., D]."""
+        o = self.o_norm(o)
+        if self.gated:
+            o = o * F.silu(split_heads(self.g_proj(z), self.num_heads))
+        return self.o_proj(o.reshape(*o.shape[:-2], self.d_model))
+
+    # ----------------------------------------------------------------- interface
+    def forward(self, x: Tensor, state: dict[str, Tensor], episode_start: Tensor | None
+                ) -> tuple[Tensor, dict[str, Tensor]]:
+        """x [B, T, D], state from init_state, episode_start bool [B, T] -> (y [B, T, D], new state)."""
+        qkv, conv_state = self.qkv(x, state, episode_start)
+        q, k, v, g, beta = self._features(x, qkv)
+        o, S = chunk_gated_delta_rule(q, k, v, g, beta, initial_state=state["S"], output_final_state=True,
+                                      episode_start=episode_start, chunk_size=self.chunk_size)
+        return self._output(x, o), {"S": S, **conv_state}
+
+    def step(self, x: Tensor, state: dict[str, Tensor], episode_start: Tensor | None
+             ) -> tuple[Tensor, dict[str, Tensor]]:
+        """x [B, D], episode_start bool [B] -> (y [B, D], new state); the token recurrence."""
+        qkv, conv_state = self.qkv.step(x, state, episode_start)
+        q, k, v, g, beta = self._features(x, qkv)
+        one = lambda t: None if t is None else t.unsqueeze(1)  # noqa: E731  [B, ...] -> [B, 1, ...]
+        o, S = fused_recurrent_gated_delta_rule(one(q), one(k), one(v), one(g), one(beta), initial_state=state["S"],
+                                                output_final_state=True, episode_start=one(episode_start))
+        return self._output(x, o[:, 0]), {"S": S, **conv_state}
+
+    def flops_per_step(self) -> int:
+        """FLOPs of one acting step for one row (matmul 2*m*n*k; elementwise vector ops not counted):
+        q/k/v projections 3 * 2 d^2 (+ short conv 3 * 2 * 4 d), beta 2 d H (gated: a and beta 4 d H, output
+        gate 2 d^2), recurrence per head 6 dk dv (prediction S^T k, rank-1 update, readout S^T q; gated adds the
+        decay dk dv), output projection 2 d^2."""
+        d, H, dk = self.d_model, self.num_heads, self.head_dim
+        f = self.qkv.flops_per_step(d) + 2 * d * d
+        per_head = 6 * dk * dk
+        if self.gated:
+            f += self.gates.flops_per_step(d) + 2 * d * d
+            per_head += dk * dk
+        else:
+            f += 2 * d * H
+        return f + H * per_head
