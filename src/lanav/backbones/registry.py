@@ -14,6 +14,7 @@ use_short_conv      False       LA family: causal depthwise conv (kernel 4) on q
                                 the paper's S1 equations have none)
 expand              4           WSLA: sub-heads per head E
 weighting           "learned"   WSLA: readout weights over sub-heads, "learned" or "uniform"
+norm                "head"      WSLA: output RMSNorm per head ("head", as Gated DeltaNet) or over d ("model")
 acting              "kv_cache"  Transformer acting form: "kv_cache" or "recompute" (see transformer.py)
 rope_theta          10000.0     Transformer: RoPE base
 =================== =========== ====================================================================
@@ -37,7 +38,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "linear_transformer": dict(_LA),
     "deltanet": dict(_LA),
     "gated_deltanet": dict(_LA),
-    "wsla": {**_LA, "expand": 4, "weighting": "learned"},
+    "wsla": {**_LA, "expand": 4, "weighting": "learned", "norm": "head"},
 }
 
 _INT_OPTIONS = ("num_heads", "mlp_hidden", "context_length", "expand")
@@ -63,6 +64,8 @@ def _check(name: str, d_model: int, n_layers: int, options: dict[str, Any]) -> d
         raise ValueError(f"option use_short_conv must be a bool, got {opts['use_short_conv']!r}")
     if name == "wsla" and opts["weighting"] not in ("learned", "uniform"):
         raise ValueError(f"option weighting must be 'learned' or 'uniform', got {opts['weighting']!r}")
+    if name == "wsla" and opts["norm"] not in ("head", "model"):
+        raise ValueError(f"option norm must be 'head' or 'model', got {opts['norm']!r}")
     if "num_heads" in opts and d_model % opts["num_heads"] != 0:
         raise ValueError(f"d_model={d_model} must be divisible by num_heads={opts['num_heads']}")
     return opts
@@ -108,10 +111,10 @@ def build(name: str, d_model: int = 512, n_layers: int = 4, **options) -> Backbo
     else:  # wsla
         from lanav.layers.wsla import WSLAMixer
 
-        E, weighting = opts["expand"], opts["weighting"]
+        E, weighting, norm = opts["expand"], opts["weighting"], opts["norm"]
 
         def factory(i):
-            return WSLAMixer(d_model, H, layer_idx=i, expand=E, weighting=weighting, use_short_conv=conv)
+            return WSLAMixer(d_model, H, layer_idx=i, expand=E, weighting=weighting, norm=norm, use_short_conv=conv)
         tag = f"H={H},E={E},conv={int(conv)}"
     return BlockStack(name, d_model, n_layers, factory, opts["mlp_hidden"], kind_tag=tag,
                       context_length=opts["context_length"])

@@ -103,9 +103,12 @@ class BlockStack(Backbone):
     def _stack_initial_state(self, batch_size: int, device, dtype) -> State:
         return self._pack([b.mixer.init_state(batch_size, device, dtype) for b in self.blocks])
 
-    def _stack_forward(self, x: Tensor, state: State, episode_start: Tensor) -> tuple[Tensor, State]:
+    def _stack_forward(self, x: Tensor, state: State | None, episode_start: Tensor) -> tuple[Tensor, State]:
+        """``state=None`` passes None to every mixer (only mixers that accept it: the attention's
+        "empty cache", used by the Transformer's recompute mode)."""
         h, new = x, []
-        for blk, st in zip(self.blocks, self._layer_states(state)):
+        per_layer = self._layer_states(state) if state is not None else [None] * len(self.blocks)
+        for blk, st in zip(self.blocks, per_layer):
             h, st = blk(h, st, episode_start)
             new.append(st)
         return self.norm(h), self._pack(new)

@@ -78,9 +78,9 @@ class TransformerBackbone(BlockStack):
         })
 
     # ----------------------------------------------------------- recompute mode
-    def _rerun(self, x_hist: Tensor, length: Tensor, x_new: Tensor, starts_new: Tensor) -> tuple[Tensor, Tensor]:
-        """Run [stored inputs ; new tokens] from a fresh state; returns the new tokens' outputs and the
-        segment-validity of every position (for the next stored window).
+    def _rerun(self, x_hist: Tensor, length: Tensor, x_new: Tensor, starts_new: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Run [stored inputs ; new tokens] from an empty cache; returns the new tokens' outputs [B, T, D],
+        the inputs run [B, W+T, D] and the episode starts used [B, W+T] (for the next stored window).
 
         The stored inputs x_hist [B, W, D] hold ``length`` valid (right-aligned) tokens of the current
         episode; a synthetic episode start at the first valid one (or at the first new token when
@@ -93,8 +93,7 @@ class TransformerBackbone(BlockStack):
         start_hist = torch.arange(W + T, device=dev)[None, :] == first[:, None]  # [B, W+T]
         starts = start_hist | torch.cat([torch.zeros(B, W, dtype=torch.bool, device=dev), starts_new], dim=1)
         x_full = torch.cat([x_hist, x_new], dim=1)
-        fresh = self._stack_initial_state(B, dev, x_new.dtype)
-        y, _ = self._stack_forward(x_full, fresh, starts)
+        y, _ = self._stack_forward(x_full, None, starts)  # None: no cache, only the window's tokens
         return y[:, W:], x_full, starts
 
     def _window_state(self, x_full: Tensor, starts: Tensor) -> State:

@@ -92,14 +92,23 @@ class WindowedAttention(nn.Module):
         return t.view(B, T, self.num_heads, self.head_dim).transpose(1, 2)
 
     # --------------------------------------------------------- training form
-    def forward(self, x: Tensor, state: dict[str, Tensor], episode_start: Tensor) -> tuple[Tensor, dict[str, Tensor]]:
+    def forward(
+        self, x: Tensor, state: dict[str, Tensor] | None, episode_start: Tensor
+    ) -> tuple[Tensor, dict[str, Tensor]]:
         """x [B, T, D], episode_start bool [B, T] -> y [B, T, D], state after token T-1.
 
-        One masked attention over [cache slots ; T new tokens]: keys of length W + T.
+        One masked attention over [cache slots ; T new tokens]: keys of length W + T. ``state=None``
+        means an empty cache (positions from 0), and the W cache slots are left out of the
+        attention altogether (the Transformer's recompute mode re-runs windows this way).
         """
         B, T, D = x.shape
         W, l = self.cache_slots, self.context_length
         dev = x.device
+        if state is None:
+            state = self.init_state(B, dev, x.dtype)
+            Wc = 0  # cache slots taking part in the attention
+        else:
+            Wc = W
         idx = torch.arange(T, device=dev)
         # segment of each token: number of starts up to and including it (0 = continues the cache's episode)
         seg = episode_start.long().cumsum(1)  # [B, T]
@@ -123,8 +132,9 @@ class WindowedAttention(nn.Module):
         in_window = (tau[None, :] <= t_q) & (t_q - tau[None, :] < l)  # [T, W+T]
         mask = in_window[None] & key_valid[:, None, :] & (key_seg[:, None, :] == seg[:, :, None])  # [B, T, W+T]
 
-        o = F.scaled_dot_product_attention(q, k_all, v_all, attn_mask=mask[:, None])  # [B, H, T, dh]
-        y = self.o_proj(o.transpose(1, 2).reshape(B, T, D))
+        a = W - Wc  # first key taking part
+        o = F.scaled_dot_product_attention(q, k_all[:, :, a:], v_all[:, :, a:], attn_mask=mask[:, None, :, a:])
+        y = self.o_proj(o.transpose(1, 2).reshape(B, T, D))  # o: [B, H, T, dh]
 
         # new cache: the last W keys that belong to the episode of the last token
         keep = key_valid & (key_seg == seg[:, -1:])  # [B, W+T]; a suffix of the keys
