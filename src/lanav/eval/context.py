@@ -52,10 +52,10 @@ def _unpack(out: Any) -> tuple[torch.Tensor, Any]:
 class PolicyActor:
     """Acts with a policy on a batch of envs, bounding its memory to ``l_test`` (see module docstring).
 
-    policy: has ``prepare(obs) -> inputs``, ``initial_state(N)`` and
-    ``act(inputs, state, episode_start [N] bool, deterministic=...)``.
-    For mode ``window`` the policy must also expose ``embed(inputs) -> tokens [N, D]``, its ``backbone``
-    and ``head(y [N, D]) -> logits [N, A]`` (the pieces ``act`` is made of).
+    policy: a ``LANavPolicy`` (``encode_obs(obs) -> inputs``, ``initial_state(N)``,
+    ``act(inputs, state, episode_start [N] bool, deterministic=...)``, and for mode ``window`` the pieces
+    ``act`` is made of: ``embed(inputs) -> tokens [N, D]``, ``backbone``, ``_heads(y) -> (logits, value)``),
+    or any object with ``prepare``/``head`` in place of ``encode_obs``/``_heads``.
     """
 
     def __init__(self, policy: Any, l_test: int | None = None, mode: str = "window"):
@@ -75,7 +75,7 @@ class PolicyActor:
                     f"(lanav.eval.context.with_context_length); this one has {window}")
         self.bounded = l_test is not None and self.name != "transformer"
         if self.bounded and mode == "window":
-            for attr in ("embed", "backbone", "head"):
+            for attr in ("embed", "backbone"):
                 if getattr(policy, attr, None) is None:
                     raise ValueError(f"context mode 'window' needs policy.{attr}; {type(policy).__name__} lacks it "
                                      "(use mode 'reset')")
@@ -92,7 +92,7 @@ class PolicyActor:
     def act(self, obs: dict[str, Any], episode_start: np.ndarray, deterministic: bool) -> np.ndarray:
         start = np.asarray(episode_start, dtype=bool)
         self.t = np.where(start, 0, self.t)
-        inputs = self.policy.prepare(obs)
+        inputs = _prepare(self.policy, obs)
         if not self.bounded:
             action, self.state = _unpack(self.policy.act(inputs, self.state, torch.as_tensor(start), deterministic=deterministic))
         elif self.mode == "reset":
@@ -120,10 +120,24 @@ class PolicyActor:
             y_w, _ = p.backbone(self.tokens[idx], None, None)   # zero state over the last l_test tokens
             y = y.clone()
             y[idx] = y_w[:, -1]
-        logits = p.head(y)
+        logits = _logits(p, y)
         if deterministic:
             return logits.argmax(-1)
         return torch.distributions.Categorical(logits=logits).sample()
+
+
+def _prepare(policy: Any, obs: dict[str, Any]) -> Any:
+    fn = getattr(policy, "encode_obs", None) or getattr(policy, "prepare", None)
+    if fn is None:
+        raise ValueError(f"{type(policy).__name__} has neither encode_obs nor prepare")
+    return fn(obs)
+
+
+def _logits(policy: Any, y: torch.Tensor) -> torch.Tensor:
+    heads = getattr(policy, "_heads", None)
+    if heads is not None:
+        return heads(y)[0]
+    return policy.head(y)
 
 
 def _transformer_window(policy: Any) -> int | None:
