@@ -1,0 +1,31 @@
+# Smoke-test size (tests, CI): seconds, not a policy that learns.
+extends: cpu
+model:
+  d_model: 16
+  n_layers: 1
+  context_length: 8
+  text_encoder: hash
+  text_dim: 16
+  cnn:
+    channels: [8, 8]
+    kernel_sizes: [3, 3]
+    strides: [2, 2]
+    out_dim: 16
+sim:
+  width: 16
+  height: 16
+  max_steps: 50
+rollout:
+  num_envs: 2
+dagger:
+  total_steps: 64
+ppo:
+  total_steps: 64
+eval:
+  interval_steps: 0
+  episodes: 2
+  num_envs: 2
+checkpoint:
+  interval_steps: 0
+out_dir: runs/tiny
+num_threads: 1
