@@ -8,7 +8,8 @@ import pytest
 import torch
 
 from lanav.train.dagger import dagger_loss
-from lanav.train.ppo import PPOSettings, compute_gae, ppo_loss
+from lanav.config import PPOConfig
+from lanav.train.ppo import compute_gae, ppo_loss
 from lanav.train.schedules import dagger_beta, linear_decay, warmup_factor
 
 
@@ -62,7 +63,7 @@ def test_gae_rejects_bad_shapes():
 def test_ppo_loss_against_elementwise_reference():
     g = torch.Generator().manual_seed(1)
     B, T = 3, 5
-    cfg = PPOSettings(clip=0.2, value_coef=0.5, entropy_coef=0.01)
+    cfg = PPOConfig(clip=0.2, value_loss_coef=0.5, entropy_coef=0.01)
     new_lp = torch.randn(B, T, generator=g, dtype=torch.float64, requires_grad=True)
     old_lp = new_lp.detach() + 0.3 * torch.randn(B, T, generator=g, dtype=torch.float64)
     adv = torch.randn(B, T, generator=g, dtype=torch.float64)
@@ -87,7 +88,7 @@ def test_ppo_loss_against_elementwise_reference():
             el += float(ent[b, t])
             n += 1
     ref = pl / n + 0.5 * vl / n - 0.01 * el / n
-    assert float(loss) == pytest.approx(ref, rel=1e-10)
+    assert float(loss.detach()) == pytest.approx(ref, rel=1e-10)
     assert float(parts["policy_loss"]) == pytest.approx(pl / n, rel=1e-10)
     loss.backward()
     # gradient of the unclipped surrogate at unclipped elements: -ratio * adv / n
@@ -102,7 +103,7 @@ def test_ppo_loss_ratio_one_is_minus_mean_advantage():
     adv = torch.tensor([[1.0, -2.0, 4.0]])
     lp = torch.zeros(1, 3)
     v = torch.zeros(1, 3)
-    loss, parts = ppo_loss(lp, lp, adv, v, v, v, torch.zeros(1, 3), torch.ones(1, 3, dtype=torch.bool), PPOSettings())
+    loss, parts = ppo_loss(lp, lp, adv, v, v, v, torch.zeros(1, 3), torch.ones(1, 3, dtype=torch.bool), PPOConfig())
     assert float(parts["policy_loss"]) == pytest.approx(-1.0)
     assert float(parts["clip_frac"]) == 0.0 and float(parts["approx_kl"]) == 0.0
 
@@ -129,6 +130,6 @@ def test_schedules():
     assert warmup_factor(0, 0, 0) == 1.0
     with pytest.raises(ValueError, match="full_start"):
         warmup_factor(0, 10, 5)
-    assert dagger_beta(0, 0.5, 10) == 0.5 and dagger_beta(5, 0.5, 10) == 0.25 and dagger_beta(3, 0.3, 0) == 0.3
+    assert dagger_beta(0, 0.5, 0.9) == 0.5 and dagger_beta(2, 0.5, 0.5) == 0.125 and dagger_beta(3, 0.3, 1.0) == 0.3
     with pytest.raises(ValueError, match="beta"):
-        dagger_beta(0, 1.5, 0)
+        dagger_beta(0, 1.5, 1.0)

@@ -8,24 +8,13 @@ and minimises the expert actions' negative log-likelihood (optionally minus an e
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Callable
 
 import torch
 from torch import Tensor
 
+from lanav.config import DaggerConfig
 from lanav.train.update import minibatch_updates
-
-
-@dataclass
-class DAggerSettings:
-    epochs: int = 1
-    num_minibatches: int = 2
-    entropy_coef: float = 0.0
-    max_grad_norm: float = 0.2
-    beta: float = 0.0              # P(execute the expert's action) at update 0
-    beta_decay_updates: int = 0    # linear decay of beta to 0 over this many updates (0: constant)
-    expert: str = "teacher"        # "teacher" (exploring, OVON's) or "oracle" (shortest path)
 
 
 def dagger_loss(log_prob_expert: Tensor, entropy: Tensor, mask: Tensor, entropy_coef: float) -> tuple[Tensor, dict[str, Tensor]]:
@@ -38,18 +27,21 @@ def dagger_loss(log_prob_expert: Tensor, entropy: Tensor, mask: Tensor, entropy_
     return loss, dict(nll=nll.detach(), entropy=ent.detach())
 
 
-def dagger_update(policy, optimizer: torch.optim.Optimizer, buffer, cfg: DAggerSettings, autocast: bool = False,
-                  reduce_grads: Callable[[], None] | None = None, generator: torch.Generator | None = None,
-                  timings: dict[str, float] | None = None) -> dict[str, float]:
+def dagger_update(policy, optimizer: torch.optim.Optimizer, buffer, cfg: DaggerConfig, max_grad_norm: float,
+                  autocast: bool = False, reduce_grads: Callable[[], None] | None = None,
+                  generator: torch.Generator | None = None, timings: dict[str, float] | None = None,
+                  entropy_coef: float = 0.0) -> dict[str, float]:
+    """``cfg.epochs`` passes over ``buffer`` in ``cfg.num_mini_batch`` minibatches of env rows."""
     def loss_fn(b: dict, idx: Tensor):
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
-            log_prob, entropy, _ = policy.evaluate_actions(b["inputs"], b["state0"], b["episode_start"], b["expert"])
-        loss, parts = dagger_loss(log_prob.float(), entropy.float(), b["valid"], cfg.entropy_coef)
-        # how often the student's executed action already agreed with the expert
+        with torch.autocast(policy.device.type, dtype=torch.bfloat16, enabled=autocast):
+            ev = policy.evaluate_actions(b["inputs"], b["expert"], b["state0"], b["episode_start"])
+        log_prob, entropy = ev.log_probs, ev.entropy
+        loss, parts = dagger_loss(log_prob.float(), entropy.float(), b["valid"].to(log_prob.device), entropy_coef)
+        # how often the executed action already agreed with the expert
         with torch.no_grad():
             agree = ((b["actions"] == b["expert"]).float() * b["valid"]).sum() / b["valid"].sum().clamp_min(1)
         parts["expert_agreement"] = agree
         return loss, parts
 
-    return minibatch_updates(buffer, loss_fn, optimizer, cfg.epochs, min(cfg.num_minibatches, buffer.num_envs),
-                             cfg.max_grad_norm, reduce_grads, generator, timings)
+    return minibatch_updates(buffer, loss_fn, optimizer, cfg.epochs, min(cfg.num_mini_batch, buffer.num_envs),
+                             max_grad_norm, reduce_grads, generator, timings)

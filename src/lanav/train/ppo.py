@@ -11,29 +11,13 @@ the auto-resetting env does not return), as habitat-baselines does.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Callable
 
 import torch
 from torch import Tensor
 
+from lanav.config import PPOConfig
 from lanav.train.update import minibatch_updates
-
-
-@dataclass
-class PPOSettings:
-    """OVON / habitat-baselines values (ovon-and-habitat.md)."""
-
-    clip: float = 0.2
-    epochs: int = 1
-    num_minibatches: int = 2
-    value_coef: float = 0.5
-    entropy_coef: float = 0.01
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    max_grad_norm: float = 0.2
-    clip_value_loss: bool = True
-    normalize_advantage: bool = True
 
 
 def compute_gae(rewards: Tensor, values: Tensor, dones: Tensor, gamma: float, lam: float) -> tuple[Tensor, Tensor]:
@@ -60,21 +44,26 @@ def compute_gae(rewards: Tensor, values: Tensor, dones: Tensor, gamma: float, la
 
 
 def ppo_loss(new_log_prob: Tensor, old_log_prob: Tensor, adv: Tensor, new_value: Tensor, old_value: Tensor,
-             ret: Tensor, entropy: Tensor, mask: Tensor, cfg: PPOSettings) -> tuple[Tensor, dict[str, Tensor]]:
-    """Clipped PPO objective averaged over ``mask`` (all [B, T]); returns (loss, parts)."""
+             ret: Tensor, entropy: Tensor, mask: Tensor, cfg: PPOConfig,
+             clip_value_loss: bool = True) -> tuple[Tensor, dict[str, Tensor]]:
+    """Clipped PPO objective averaged over ``mask`` (all [B, T]); returns (loss, parts).
+
+    loss = -min(r A, clip(r, 1-c, 1+c) A) + value_loss_coef * 0.5 max((V-R)^2, (V_clip-R)^2)
+           - entropy_coef * H, with r = exp(log pi - log pi_old) (habitat's clipped value loss).
+    """
     m = mask.to(new_log_prob.dtype)
     n = m.sum().clamp_min(1.0)
     ratio = torch.exp(new_log_prob - old_log_prob)
     surr = torch.min(ratio * adv, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * adv)
     policy_loss = -(surr * m).sum() / n
-    if cfg.clip_value_loss:
+    if clip_value_loss:
         v_clipped = old_value + (new_value - old_value).clamp(-cfg.clip, cfg.clip)
         v_err = torch.max((new_value - ret) ** 2, (v_clipped - ret) ** 2)
     else:
         v_err = (new_value - ret) ** 2
     value_loss = 0.5 * (v_err * m).sum() / n
     ent = (entropy * m).sum() / n
-    loss = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * ent
+    loss = policy_loss + cfg.value_loss_coef * value_loss - cfg.entropy_coef * ent
     with torch.no_grad():
         clip_frac = (((ratio - 1).abs() > cfg.clip).to(m.dtype) * m).sum() / n
         approx_kl = (((ratio - 1) - torch.log(ratio)) * m).sum() / n
@@ -82,20 +71,26 @@ def ppo_loss(new_log_prob: Tensor, old_log_prob: Tensor, adv: Tensor, new_value:
                       clip_frac=clip_frac, approx_kl=approx_kl)
 
 
-def ppo_update(policy, optimizer: torch.optim.Optimizer, buffer, cfg: PPOSettings, autocast: bool = False,
-               reduce_grads: Callable[[], None] | None = None, generator: torch.Generator | None = None,
-               timings: dict[str, float] | None = None) -> dict[str, float]:
-    """``cfg.epochs`` passes over ``buffer`` in ``cfg.num_minibatches`` minibatches of env rows."""
-    adv, ret = compute_gae(buffer.rewards, buffer.values, buffer.dones, cfg.gamma, cfg.gae_lambda)
+def ppo_update(policy, optimizer: torch.optim.Optimizer, buffer, cfg: PPOConfig, max_grad_norm: float,
+               autocast: bool = False, reduce_grads: Callable[[], None] | None = None,
+               generator: torch.Generator | None = None, timings: dict[str, float] | None = None) -> dict[str, float]:
+    """``cfg.ppo_epoch`` passes over ``buffer`` in ``cfg.num_mini_batch`` minibatches of env rows.
+
+    Without GAE (``use_gae`` False) the returns are the bootstrapped discounted returns (lambda = 1).
+    """
+    lam = cfg.tau if cfg.use_gae else 1.0
+    adv, ret = compute_gae(buffer.rewards, buffer.values, buffer.dones, cfg.gamma, lam)
     if cfg.normalize_advantage:
         v = buffer.valid
         adv = (adv - adv[v].mean()) / (adv[v].std() + 1e-5)
 
     def loss_fn(b: dict, idx: Tensor):
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
-            log_prob, entropy, value = policy.evaluate_actions(b["inputs"], b["state0"], b["episode_start"], b["actions"])
-        return ppo_loss(log_prob.float(), b["log_probs"], adv[idx], value.float(), b["values"], ret[idx],
-                        entropy.float(), b["valid"], cfg)
+        with torch.autocast(policy.device.type, dtype=torch.bfloat16, enabled=autocast):
+            ev = policy.evaluate_actions(b["inputs"], b["actions"], b["state0"], b["episode_start"])
+        log_prob, entropy, value = ev.log_probs, ev.entropy, ev.values
+        dev = log_prob.device
+        return ppo_loss(log_prob.float(), b["log_probs"].to(dev).float(), adv[idx].to(dev).float(), value.float(),
+                        b["values"].to(dev).float(), ret[idx].to(dev).float(), entropy.float(), b["valid"].to(dev), cfg)
 
-    return minibatch_updates(buffer, loss_fn, optimizer, cfg.epochs, min(cfg.num_minibatches, buffer.num_envs),
-                             cfg.max_grad_norm, reduce_grads, generator, timings)
+    return minibatch_updates(buffer, loss_fn, optimizer, cfg.ppo_epoch, min(cfg.num_mini_batch, buffer.num_envs),
+                             max_grad_norm, reduce_grads, generator, timings)

@@ -26,6 +26,8 @@ mask, see ``RolloutBuffer.valid``); the state carried for a row is the one after
 
 from __future__ import annotations
 
+import dataclasses
+import time
 from collections import defaultdict
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -40,20 +42,21 @@ EPISODE_METRICS = ("success", "spl", "soft_spl", "distance_to_goal", "num_steps"
 
 
 class ActorCritic(Protocol):
-    """What the trainer needs from a policy (LANavPolicy implements it)."""
+    """What the trainer needs from a policy (``lanav.policy.LANavPolicy`` implements it)."""
 
-    def prepare(self, obs: dict[str, Any]) -> dict[str, Tensor]: ...
+    def encode_obs(self, obs: dict[str, Any]) -> Any: ...          # -> PolicyInputs [N]
     def initial_state(self, batch_size: int) -> State: ...
-    def act(self, inputs: dict[str, Tensor], state: State, episode_start: Tensor,
-            deterministic: bool = False): ...  # -> (action [N], log_prob [N], value [N], state)
-    def evaluate_actions(self, inputs: dict[str, Tensor], state: State, episode_start: Tensor,
-                         actions: Tensor): ...  # -> (log_prob [B,T], entropy [B,T], value [B,T])
+    def act(self, inputs, state: State, episode_start: Tensor, deterministic: bool = False): ...
+    #  -> .action [N], .log_prob [N], .value [N], .state, .inputs (what to store)
+    def evaluate_actions(self, inputs, actions: Tensor, state0: State, episode_start: Tensor): ...
+    #  -> .log_probs [B, T], .entropy [B, T], .values [B, T]
 
 
 @dataclass
 class RolloutBuffer:
     num_envs: int
     length: int
+    dtype: torch.dtype = torch.float32     # of log_probs / values / rewards (float64 in exactness tests)
     inputs: dict[str, Tensor] = field(default_factory=dict)
     state0: State | None = None
 
@@ -64,27 +67,44 @@ class RolloutBuffer:
         self.episode_start = torch.zeros(N, T, dtype=torch.bool)
         self.actions = torch.zeros(N, T, dtype=torch.long)
         self.expert = torch.zeros(N, T, dtype=torch.long)
-        self.log_probs = torch.zeros(N, T)
-        self.values = torch.zeros(N, T + 1)
-        self.rewards = torch.zeros(N, T)
+        self.log_probs = torch.zeros(N, T, dtype=self.dtype)
+        self.values = torch.zeros(N, T + 1, dtype=self.dtype)
+        self.rewards = torch.zeros(N, T, dtype=self.dtype)
         self.dones = torch.zeros(N, T, dtype=torch.bool)
         self.valid = torch.ones(N, T, dtype=torch.bool)  # all True without VER
+        self._inputs_type: type | None = None
 
-    def store_inputs(self, t: int, inputs: dict[str, Tensor]) -> None:
-        """Write step t's inputs; storage is allocated on first use with the inputs' dtypes."""
-        for k, v in inputs.items():
+    def store_inputs(self, t: int, inputs) -> None:
+        """Write step t's inputs (a dict of [N, ...] tensors or a dataclass of them, e.g. the policy's
+        ``PolicyInputs``); storage is allocated on first use with the inputs' dtypes."""
+        if self._inputs_type is None:
+            self._inputs_type = type(inputs)
+        for k, v in _as_dict(inputs).items():
             if k not in self.inputs:
-                self.inputs[k] = torch.zeros((self.num_envs, self.length, *v.shape[1:]), dtype=v.dtype)
-            self.inputs[k][:, t] = v.detach().cpu()
+                self.inputs[k] = torch.zeros((self.num_envs, self.length, *v.shape[1:]), dtype=v.dtype, device=v.device)
+            self.inputs[k][:, t] = v.detach()
+
+    def stored_inputs(self, idx=slice(None)):
+        """Rows ``idx`` of the stored inputs, [rows, T, ...], in the type the policy gave them."""
+        d = {k: v[idx] for k, v in self.inputs.items()}
+        return d if self._inputs_type in (None, dict) else self._inputs_type(**d)
 
     def rows(self, idx: Tensor) -> dict[str, Any]:
         """A minibatch of whole env rows (indices ``idx``), every field [len(idx), T, ...]."""
         assert self.state0 is not None, "collect() must run before rows()"
         return dict(
-            inputs={k: v[idx] for k, v in self.inputs.items()}, state0=self.state0[idx],
+            inputs=self.stored_inputs(idx), state0=self.state0[idx],
             episode_start=self.episode_start[idx], actions=self.actions[idx], expert=self.expert[idx],
             log_probs=self.log_probs[idx], values=self.values[idx, :-1], valid=self.valid[idx],
         )
+
+
+def _as_dict(inputs) -> dict[str, Tensor]:
+    if isinstance(inputs, dict):
+        return inputs
+    if dataclasses.is_dataclass(inputs):
+        return {f.name: getattr(inputs, f.name) for f in dataclasses.fields(inputs)}
+    raise ValueError(f"policy inputs must be a dict or a dataclass of tensors, got {type(inputs).__name__}")
 
 
 class EpisodeStats:
@@ -144,8 +164,7 @@ class Collector:
 
     def collect(self, buffer: RolloutBuffer, stats: EpisodeStats, need_expert: bool, beta: float = 0.0,
                 rng: np.random.Generator | None = None) -> None:
-        import time
-
+        """Fill ``buffer`` with ``buffer.length`` steps of every env; the state carries on."""
         if self.obs is None:
             self.reset()
         buffer.state0 = self.state.detach()
@@ -153,11 +172,13 @@ class Collector:
         tm = self.timings
         for t in range(buffer.length):
             t0 = time.perf_counter()
-            inputs = self.policy.prepare(self.obs)
-            start = torch.as_tensor(np.asarray(self.obs["prev_action"]) < 0)
+            inputs = self.policy.encode_obs(self.obs)          # frozen encoders run here
+            start = torch.as_tensor(np.asarray(self.obs["prev_action"]) < 0, device=self.policy.device)
             t1 = time.perf_counter()
-            with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.autocast):
-                action, log_prob, value, state = self.policy.act(inputs, state, start)
+            with torch.no_grad(), torch.autocast(self.policy.device.type, dtype=torch.bfloat16, enabled=self.autocast):
+                out = self.policy.act(inputs, state, start)
+            state = out.state
+            action = out.action.cpu()
             t2 = time.perf_counter()
             executed = action
             if need_expert:
@@ -166,30 +187,34 @@ class Collector:
                 if beta > 0.0:
                     coin = torch.as_tensor(rng.random(buffer.num_envs) < beta)
                     executed = torch.where(coin, expert, action)
-            buffer.store_inputs(t, inputs)
-            buffer.episode_start[:, t] = start
+            t3 = time.perf_counter()
+            buffer.store_inputs(t, out.inputs)
+            buffer.episode_start[:, t] = start.cpu()
             buffer.actions[:, t] = executed
             # rows where beta swapped in the expert's action keep the sample's log-prob; they only
             # occur in DAgger, whose loss does not use log_probs
-            buffer.log_probs[:, t] = log_prob.float()
-            buffer.values[:, t] = value.float()
-            t3 = time.perf_counter()
-            self.obs, reward, term, trunc, info = self.env.step(executed.numpy())
+            buffer.log_probs[:, t] = out.log_prob.cpu().to(buffer.dtype)
+            buffer.values[:, t] = out.value.cpu().to(buffer.dtype)
             t4 = time.perf_counter()
+            self.obs, reward, term, trunc, info = self.env.step(executed.numpy())
+            t5 = time.perf_counter()
             done = np.asarray(term, bool) | np.asarray(trunc, bool)
-            buffer.rewards[:, t] = torch.as_tensor(np.asarray(reward, np.float32))
+            buffer.rewards[:, t] = torch.as_tensor(np.asarray(reward), dtype=buffer.dtype)
             buffer.dones[:, t] = torch.as_tensor(done)
             self.ep_return += np.asarray(reward, np.float64)
             stats.record(info, self.ep_return)
             self.ep_return[done] = 0.0
-            tm["prepare"] += t1 - t0
+            tm["encoders"] += t1 - t0
             tm["act"] += t2 - t1
-            tm["sim"] += (t4 - t3) + (t3 - t2 if need_expert else 0.0)
-        # bootstrap value of the obs after the last step (the state is not advanced by it: it is
-        # discarded, the next rollout re-acts from ``state``)
-        with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.autocast):
-            inputs = self.policy.prepare(self.obs)
-            start = torch.as_tensor(np.asarray(self.obs["prev_action"]) < 0)
-            _, _, last_value, _ = self.policy.act(inputs, state, start)
-        buffer.values[:, -1] = last_value.float()
+            tm["expert"] += t3 - t2
+            tm["store"] += t4 - t3
+            tm["sim"] += t5 - t4
+        # bootstrap value of the obs after the last step; the state it returns is discarded (the
+        # next rollout acts on this obs again from ``state``)
+        t0 = time.perf_counter()
+        with torch.no_grad(), torch.autocast(self.policy.device.type, dtype=torch.bfloat16, enabled=self.autocast):
+            inputs = self.policy.encode_obs(self.obs)
+            start = torch.as_tensor(np.asarray(self.obs["prev_action"]) < 0, device=self.policy.device)
+            buffer.values[:, -1] = self.policy.act(inputs, state, start).value.cpu().to(buffer.dtype)
+        tm["act"] += time.perf_counter() - t0
         self.state = state.detach()

@@ -32,14 +32,11 @@ def warmup_factor(update: int, warmup_start: int, full_start: int) -> float:
     return (update - warmup_start) / float(full_start - warmup_start)
 
 
-def dagger_beta(update: int, beta0: float, decay_updates: int) -> float:
-    """Probability of executing the expert's action instead of the student's sample.
-
-    ``beta0`` at update 0, decaying linearly to 0 at ``decay_updates`` (constant ``beta0`` when
-    ``decay_updates`` <= 0). OVON's DAgger uses beta = 0 throughout (the student always drives).
-    """
+def dagger_beta(update: int, beta0: float, decay: float) -> float:
+    """Probability of executing the expert's action instead of the student's sample at ``update``:
+    ``beta0 * decay ** update`` (OVON's DAgger: beta0 = 0, the student always drives)."""
     if not 0.0 <= beta0 <= 1.0:
         raise ValueError(f"DAgger beta must be in [0, 1], got {beta0}")
-    if decay_updates <= 0:
-        return beta0
-    return beta0 * max(0.0, 1.0 - update / float(decay_updates))
+    if not 0.0 <= decay <= 1.0:
+        raise ValueError(f"DAgger beta_decay must be in [0, 1], got {decay}")
+    return beta0 * decay ** update
