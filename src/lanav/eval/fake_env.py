@@ -41,8 +41,8 @@ class FakeDataset:
 class FakeVectorEnv:
     started: list = []   # class-level log of started episode keys (tests count re-runs with it)
 
-    def __init__(self, dataset, num_envs: int, config=None, seed: int = 0, shuffle: bool = False):
-        self.num_envs = num_envs
+    def __init__(self, dataset, num_envs: int, config=None, seed: int = 0, shuffle: bool = False, size: int = 16):
+        self.num_envs, self.size = num_envs, size
         self.max_steps = int(getattr(config, "max_steps", 500))
         self.queues = [list(dataset.episodes[i::num_envs]) for i in range(num_envs)]
         self.cur: list[FakeEpisode | None] = [None] * num_envs
@@ -65,7 +65,7 @@ class FakeVectorEnv:
         return self._obs()
 
     def _obs(self):
-        rgb = np.zeros((self.num_envs, 4, 4, 3), np.uint8)
+        rgb = np.zeros((self.num_envs, self.size, self.size, 3), np.uint8)
         rgb[:, 0, 0, 0] = np.minimum(self.togo, 255)
         goal = np.array([e.object_category if e else "" for e in self.cur], dtype=object)
         return {"rgb": rgb, "goal": goal, "prev_action": self.prev.copy()}

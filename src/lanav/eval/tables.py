@@ -124,3 +124,9 @@ def hssd_table(ours: Mapping[str, Mapping[str, Summary]]) -> str:
             rows.append([titles[setting] if i == 0 else "", paper.TITLES.get(pol, pol), _f(s.sr, 2), _f(s.spl, 2), str(s.n),
                          _f(p[0], 2) if p else "-", _f(p[1], 2) if p else "-"])
     return markdown_table(header, rows)
+
+
+def bins_table(bins: Mapping[str, Summary]) -> str:
+    """SR / SPL / n per distance bin of one policy."""
+    return markdown_table(["Distance", "SR", "SPL", "n"],
+                          [[k, _f(v.sr, 2), _f(v.spl, 2), str(v.n)] for k, v in bins.items()])

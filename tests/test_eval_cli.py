@@ -1,0 +1,115 @@
+"""evaluate_checkpoint and ``lanav eval``: real (tiny) LANav checkpoints on the fake env; bad input errors."""
+
+import argparse
+import json
+
+import pytest
+
+from lanav.config import Config
+from lanav.eval import cli as eval_cli
+from lanav.eval.evaluate import EvalOptions, evaluate_checkpoint, validate_splits
+from lanav.eval.fake_env import FakeDataset, FakeVectorEnv
+from lanav.eval.loading import load_policy
+from lanav.train.checkpoint import save_checkpoint
+
+
+def tiny_checkpoint(root, backbone="gru", seed=0, config=True, context_length=8):
+    import torch
+
+    from lanav.policy import LANavPolicy
+
+    torch.manual_seed(seed)
+    cfg = Config()
+    m = cfg.model
+    m.backbone, m.d_model, m.n_layers, m.text_encoder, m.text_dim = backbone, 32, 1, "hash", 16
+    m.context_length = context_length
+    m.cnn.channels, m.cnn.kernel_sizes, m.cnn.strides, m.cnn.out_dim = [8], [3], [2], 16
+    cfg.sim = type(cfg.sim)(max_steps=25)
+    pol = LANavPolicy(m)
+    return save_checkpoint(root, model=pol, config=cfg if config else None, counters={"env_steps": 1})
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    """Tiny policies on a shared 2-core machine: one intra-op thread is many times faster."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def factory(ds, n, cfg, seed):
+    return FakeVectorEnv(ds, n, cfg, seed)
+
+
+DATA = {sp: FakeDataset.make(sp, 6, seed=i, max_target=10) for i, sp in enumerate(("val_seen", "val_seen_synonyms", "val_unseen"))}
+
+
+def test_evaluate_checkpoint_writes_and_resumes(tmp_path):
+    ck = tiny_checkpoint(tmp_path / "run" / "checkpoints")
+    opts = EvalOptions(num_envs=4, progress=False)
+    res = evaluate_checkpoint(tmp_path / "run" / "checkpoints", opts, tmp_path / "out", env_factory=factory, datasets=DATA)
+    assert res.backbone == "gru" and res.label == "run"
+    assert all(res.summaries[sp].n == 6 for sp in DATA)
+    assert res.avg is not None and res.avg[0] == pytest.approx(sum(s.sr for s in res.summaries.values()) / 3)
+    d = tmp_path / "out" / "run" / opts.tag()
+    assert json.loads((d / "summary.json").read_text())["backbone"] == "gru"
+    FakeVectorEnv.started.clear()
+    again = evaluate_checkpoint(ck, opts, tmp_path / "out", label="run", env_factory=factory, datasets=DATA)
+    assert FakeVectorEnv.started == []      # every episode came from the JSONL files
+    assert again.summaries["val_unseen"].sr == res.summaries["val_unseen"].sr
+    # other settings into the same folder are refused
+    with pytest.raises(ValueError, match="other settings"):
+        bad = EvalOptions(num_envs=4, progress=False, num_episodes=3)
+        evaluate_checkpoint(ck, bad, tmp_path / "out", label="run", env_factory=factory, datasets=DATA)
+
+
+def test_context_length_for_transformer_rebuilds_the_window(tmp_path):
+    tiny_checkpoint(tmp_path / "t", backbone="transformer", context_length=8)
+    lp = load_policy(tmp_path / "t", context_length=3)
+    assert lp.trained_context_length == 8 and lp.policy.backbone.context_length == 3
+    res = evaluate_checkpoint(tmp_path / "t", EvalOptions(num_envs=3, progress=False, context_length=3, splits=("val_seen",)),
+                              None, env_factory=factory, datasets=DATA)
+    assert res.summaries["val_seen"].n == 6 and res.avg is None
+
+
+def test_window_mode_runs_on_a_real_recurrent_policy(tmp_path):
+    tiny_checkpoint(tmp_path / "w", backbone="gru")
+    res = evaluate_checkpoint(tmp_path / "w", EvalOptions(num_envs=3, progress=False, context_length=2, splits=("val_seen",)),
+                              None, env_factory=factory, datasets=DATA)
+    assert res.summaries["val_seen"].n == 6
+
+
+def test_bad_input(tmp_path):
+    with pytest.raises(ValueError, match="unknown split"):
+        validate_splits(["val_seen", "val_bogus"])
+    with pytest.raises(ValueError, match="no split"):
+        validate_splits([""])
+    tiny_checkpoint(tmp_path / "nocfg", config=False)
+    with pytest.raises(ValueError, match="no config"):
+        load_policy(tmp_path / "nocfg")
+    with pytest.raises(FileNotFoundError):
+        load_policy(tmp_path / "missing")
+
+
+def _args(**kw):
+    p = argparse.ArgumentParser()
+    eval_cli.add_arguments(p)
+    argv = kw.pop("argv")
+    return p.parse_args(argv)
+
+
+def test_cli_errors(tmp_path, capsys):
+    a = tiny_checkpoint(tmp_path / "a", backbone="gru")
+    b = tiny_checkpoint(tmp_path / "b", backbone="transformer")
+    assert eval_cli.main(_args(argv=[str(a), "--splits", "val_seen,nope"])) == 2
+    assert "unknown split" in capsys.readouterr().err
+    assert eval_cli.main(_args(argv=[str(a), str(b), "--seeds"])) == 2
+    assert "share a backbone" in capsys.readouterr().err
+    assert eval_cli.main(_args(argv=[str(a), "--episodes", "0"])) == 2
+    assert "--episodes" in capsys.readouterr().err
+    tiny_checkpoint(tmp_path / "nocfg", config=False)
+    assert eval_cli.main(_args(argv=[str(tmp_path / "nocfg"), "--seeds"])) == 2
+    assert "no config" in capsys.readouterr().err
