@@ -1,0 +1,479 @@
+"""Geodesic distances on a home's navigable area (numba).
+
+The navigable mask (``Home.navigable``, [nz, nx]) already accounts for the agent's radius, so a
+geodesic here is the length of the shortest path of the agent's *centre* through navigable cells.
+
+Distance fields come from Dijkstra (with an exact bucket queue, see ``_dijkstra``) on the cell centres with a "radius-3" neighbourhood: every
+primitive step (di, dj) with max(|di|, |dj|) <= 3 (32 moves: the 8 king moves, 8 knight moves and
+16 (3,1)/(3,2) moves), each of exact Euclidean length and allowed only if every cell its segment
+touches is navigable (no corner cutting, no jumping over thin walls). The largest angle between two
+consecutive move directions is 18.4 degrees, so in open space the path length is at most
+1/cos(9.2 deg) = 1.3% over the straight line (8-neighbour Dijkstra: 8.2%; 16-neighbour: 2.7%).
+
+Near the targets the grid is bypassed: targets seed every cell within ``SEED_RADIUS`` that sees
+them with the exact Euclidean distance, and :func:`sample_field` returns the exact straight-line
+distance to any target in navigable line of sight within ``EXACT_RADIUS``. The field returned by
+:func:`distance_field` is a :class:`DistanceField` (an ``np.ndarray`` subclass) that remembers its
+targets for this purpose; a plain array works too, with grid accuracy only.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from lanav.sim.types import FLOOR, Home
+
+SEED_RADIUS = 0.35        # metres: cells this close to a target (in line of sight) start exact
+EXACT_RADIUS = 1.5        # metres: sample_field is exact for targets in line of sight this close
+NEIGHBOURHOOD = 3         # Dijkstra moves (di, dj) with max(|di|, |dj|) <= this (3 -> 32 moves)
+
+
+class DistanceField(np.ndarray):
+    """float32 [nz, nx] metres to the nearest target; ``.targets`` float64 [K, 2] (x, z)."""
+
+    targets: np.ndarray
+
+    def __new__(cls, values: np.ndarray, targets: np.ndarray) -> "DistanceField":
+        obj = np.asarray(values, dtype=np.float32).view(cls)
+        obj.targets = np.asarray(targets, dtype=np.float64).reshape(-1, 2)
+        return obj
+
+    def __array_finalize__(self, obj) -> None:  # keeps .targets through views and copies
+        self.targets = getattr(obj, "targets", np.zeros((0, 2), np.float64))
+
+
+# ----------------------------------------------------------------------------- neighbourhood
+def _segment_cells(di: int, dj: int) -> list[tuple[int, int]]:
+    """Cells (other than the two ends) that the segment between the centres of cell (0, 0) and
+    cell (di, dj) touches, corners included (a segment through a corner touches both cells)."""
+    cells: set[tuple[int, int]] = set()
+    n = 4000
+    for k in range(1, n):
+        t = k / n
+        pi, pj = di * t, dj * t
+        for ei in (-1e-7, 1e-7):          # a touch on a cell boundary counts for both sides
+            for ej in (-1e-7, 1e-7):
+                cells.add((int(math.floor(pi + 0.5 + ei)), int(math.floor(pj + 0.5 + ej))))
+    cells.discard((0, 0))
+    cells.discard((di, dj))
+    return sorted(cells)
+
+
+def _neighbourhood(radius: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Moves with max(|di|,|dj|) <= radius and gcd 1.
+    Returns (moves int64 [M, 2], lengths float64 [M] in cells, check_ptr int64 [M+1],
+    check int64 [C, 2]: the intermediate cells of move m are check[check_ptr[m]:check_ptr[m+1]])."""
+    moves, lengths, ptr, check = [], [], [0], []
+    for di in range(-radius, radius + 1):
+        for dj in range(-radius, radius + 1):
+            if (di, dj) == (0, 0) or math.gcd(abs(di), abs(dj)) != 1:
+                continue
+            moves.append((di, dj))
+            lengths.append(math.hypot(di, dj))
+            check.extend(_segment_cells(di, dj))
+            ptr.append(len(check))
+    return (np.array(moves, np.int64), np.array(lengths, np.float64), np.array(ptr, np.int64),
+            np.array(check, np.int64).reshape(-1, 2))
+
+
+_NB_CACHE: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def neighbourhood(radius: int = NEIGHBOURHOOD) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    if radius not in _NB_CACHE:
+        if radius < 1:
+            raise ValueError(f"neighbourhood radius must be >= 1, got {radius}")
+        _NB_CACHE[radius] = _neighbourhood(radius)
+    return _NB_CACHE[radius]
+
+
+# ----------------------------------------------------------------------------- numba kernels
+@nb.njit(cache=True)
+def _segment_clear(mask, x0, z0, x1, z1, cell, skip_ends):
+    """True if every cell the segment (x0,z0)->(x1,z1) touches has mask True (outside the grid:
+    False). Amanatides-Woo traversal; a pass exactly through a corner checks both side cells.
+    skip_ends: do not test the first and the last cell."""
+    nz, nx = mask.shape
+    i = int(math.floor(z0 / cell))
+    j = int(math.floor(x0 / cell))
+    i1 = int(math.floor(z1 / cell))
+    j1 = int(math.floor(x1 / cell))
+    dx = x1 - x0
+    dz = z1 - z0
+    sj = 1 if dx > 0 else -1
+    si = 1 if dz > 0 else -1
+    inf = 1e30
+    if dx != 0.0:
+        nxb = (j + (1 if dx > 0 else 0)) * cell
+        tmx = (nxb - x0) / dx
+        tdx = cell / abs(dx)
+    else:
+        tmx = inf
+        tdx = inf
+    if dz != 0.0:
+        nzb = (i + (1 if dz > 0 else 0)) * cell
+        tmz = (nzb - z0) / dz
+        tdz = cell / abs(dz)
+    else:
+        tmz = inf
+        tdz = inf
+    first = True
+    for _ in range(4 * (nz + nx) + 8):
+        is_end = i == i1 and j == j1
+        if not (skip_ends and (first or is_end)):
+            if i < 0 or j < 0 or i >= nz or j >= nx or not mask[i, j]:
+                return False
+        if is_end:
+            return True
+        first = False
+        if abs(tmx - tmz) < 1e-12:
+            # through a corner: both side cells must be clear
+            a_i, a_j = i, j + sj
+            b_i, b_j = i + si, j
+            if a_i < 0 or a_j < 0 or a_i >= nz or a_j >= nx or not mask[a_i, a_j]:
+                return False
+            if b_i < 0 or b_j < 0 or b_i >= nz or b_j >= nx or not mask[b_i, b_j]:
+                return False
+            i += si
+            j += sj
+            tmx += tdx
+            tmz += tdz
+        elif tmx < tmz:
+            if tmx > 1.0:
+                return True   # numerical: end reached inside a neighbour cell
+            j += sj
+            tmx += tdx
+        else:
+            if tmz > 1.0:
+                return True
+            i += si
+            tmz += tdz
+    return True
+
+
+@nb.njit(cache=True)
+def _free_mask_segment(cells, object_index, ignore_object, x0, z0, x1, z1, cell):
+    """Line of sight over non-solid cells (FLOOR), ignoring the cells of object ``ignore_object``."""
+    nz, nx = cells.shape
+    i = int(math.floor(z0 / cell))
+    j = int(math.floor(x0 / cell))
+    i1 = int(math.floor(z1 / cell))
+    j1 = int(math.floor(x1 / cell))
+    dx = x1 - x0
+    dz = z1 - z0
+    sj = 1 if dx > 0 else -1
+    si = 1 if dz > 0 else -1
+    inf = 1e30
+    if dx != 0.0:
+        tmx = ((j + (1 if dx > 0 else 0)) * cell - x0) / dx
+        tdx = cell / abs(dx)
+    else:
+        tmx = inf
+        tdx = inf
+    if dz != 0.0:
+        tmz = ((i + (1 if dz > 0 else 0)) * cell - z0) / dz
+        tdz = cell / abs(dz)
+    else:
+        tmz = inf
+        tdz = inf
+    for _ in range(4 * (nz + nx) + 8):
+        if i < 0 or j < 0 or i >= nz or j >= nx:
+            return False
+        if cells[i, j] != FLOOR and not (ignore_object >= 0 and object_index[i, j] == ignore_object):
+            return False
+        if i == i1 and j == j1:
+            return True
+        if abs(tmx - tmz) < 1e-12:
+            for ci, cj in ((i, j + sj), (i + si, j)):
+                if ci < 0 or cj < 0 or ci >= nz or cj >= nx:
+                    return False
+                if cells[ci, cj] != FLOOR and not (ignore_object >= 0 and object_index[ci, cj] == ignore_object):
+                    return False
+            i += si
+            j += sj
+            tmx += tdx
+            tmz += tdz
+        elif tmx < tmz:
+            if tmx > 1.0:
+                return True
+            j += sj
+            tmx += tdx
+        else:
+            if tmz > 1.0:
+                return True
+            i += si
+            tmz += tdz
+    return True
+
+
+@nb.njit(cache=True)
+def _grow(buckets):
+    nb_ = np.empty((buckets.shape[0], buckets.shape[1] * 2), buckets.dtype)
+    nb_[:, : buckets.shape[1]] = buckets
+    return nb_
+
+
+@nb.njit(cache=True)
+def _dijkstra(nav, targets, cell, seed_radius, moves, lengths, ptr, check):
+    """float64 [nz, nx] distance (metres) from the nearest target over navigable cells.
+
+    Runs on a copy of the mask padded with P non-navigable cells and flat indices, so the inner
+    loop needs no bounds checks (every move and its touched cells stay within P of the cell)."""
+    nz, nx = nav.shape
+    P = 0
+    for m in range(moves.shape[0]):
+        P = max(P, abs(moves[m, 0]), abs(moves[m, 1]))
+    W = nx + 2 * P
+    H = nz + 2 * P
+    navp = np.zeros(H * W, np.bool_)
+    for i in range(nz):
+        for j in range(nx):
+            navp[(i + P) * W + j + P] = nav[i, j]
+    M = moves.shape[0]
+    mflat = np.empty(M, np.int64)
+    mlen = np.empty(M, np.float64)
+    for m in range(M):
+        mflat[m] = moves[m, 0] * W + moves[m, 1]
+        mlen[m] = lengths[m] * cell
+    cflat = np.empty(check.shape[0], np.int64)
+    for c in range(check.shape[0]):
+        cflat[c] = check[c, 0] * W + check[c, 1]
+    # Dial's bucket queue: bucket width w = the shortest move (one cell). A node in the current
+    # bucket [k w, (k+1) w) cannot be improved by another node of that bucket (every move adds
+    # >= w), and all earlier buckets are done, so each popped node is final: exact Dijkstra with
+    # O(1) queue operations. Moves are < B - 1 cells long, so B circular buckets suffice.
+    w = cell
+    maxlen = 0.0
+    for m in range(M):
+        maxlen = max(maxlen, lengths[m])
+    B = int(math.ceil(max(maxlen, seed_radius / cell))) + 2
+    cap = max(256, (H * W) // 4)
+    buckets = np.empty((B, cap), np.int64)
+    counts = np.zeros(B, np.int64)
+    dist = np.full(H * W, np.inf)
+    done = np.zeros(H * W, np.bool_)
+    pending = 0
+    r = int(math.ceil(seed_radius / cell)) + 1
+    for k in range(targets.shape[0]):
+        tx = targets[k, 0]
+        tz = targets[k, 1]
+        ti = int(math.floor(tz / cell))
+        tj = int(math.floor(tx / cell))
+        for i in range(max(0, ti - r), min(nz, ti + r + 1)):
+            for j in range(max(0, tj - r), min(nx, tj + r + 1)):
+                if not nav[i, j]:
+                    continue
+                cx = (j + 0.5) * cell
+                cz = (i + 0.5) * cell
+                d = math.sqrt((cx - tx) ** 2 + (cz - tz) ** 2)
+                if d > seed_radius and not (i == ti and j == tj):
+                    continue
+                v = (i + P) * W + j + P
+                if d < dist[v] and _segment_clear(nav, tx, tz, cx, cz, cell, True):
+                    dist[v] = d
+                    b = int(d / w) % B
+                    if counts[b] >= buckets.shape[1]:
+                        buckets = _grow(buckets)
+                    buckets[b, counts[b]] = v
+                    counts[b] += 1
+                    pending += 1
+    k = 0
+    while pending > 0:
+        cb = k % B
+        e = 0
+        while e < counts[cb]:
+            v = buckets[cb, e]
+            e += 1
+            if done[v]:
+                continue
+            done[v] = True
+            d = dist[v]
+            for m in range(M):
+                u = v + mflat[m]
+                if not navp[u] or done[u]:
+                    continue
+                nd = d + mlen[m]
+                if nd >= dist[u]:
+                    continue
+                ok = True
+                for c in range(ptr[m], ptr[m + 1]):
+                    if not navp[v + cflat[c]]:
+                        ok = False
+                        break
+                if ok:
+                    dist[u] = nd
+                    bk = int(nd / w)
+                    if bk <= k:
+                        bk = k + 1   # rounding guard; nd >= d + w >= (k + 1) w in exact arithmetic
+                    b = bk % B
+                    if counts[b] >= buckets.shape[1]:
+                        buckets = _grow(buckets)
+                    buckets[b, counts[b]] = u
+                    counts[b] += 1
+                    pending += 1
+        pending -= counts[cb]
+        counts[cb] = 0
+        k += 1
+    out = np.empty((nz, nx), np.float64)
+    for i in range(nz):
+        for j in range(nx):
+            out[i, j] = dist[(i + P) * W + j + P]
+    return out
+
+
+@nb.njit(cache=True)
+def _sample(nav, cells, object_index, field, targets, cell, x, z, exact_radius):
+    nz, nx = nav.shape
+    best = np.inf
+    for k in range(targets.shape[0]):
+        d = math.sqrt((targets[k, 0] - x) ** 2 + (targets[k, 1] - z) ** 2)
+        if d < best and d <= exact_radius:
+            if d < 0.5 * cell or _segment_clear(nav, x, z, targets[k, 0], targets[k, 1], cell, True):
+                best = d
+    i0 = int(math.floor(z / cell))
+    j0 = int(math.floor(x / cell))
+    for i in range(max(0, i0 - 2), min(nz, i0 + 3)):
+        for j in range(max(0, j0 - 2), min(nx, j0 + 3)):
+            f = field[i, j]
+            if not nav[i, j] or not f < best:
+                continue
+            cx = (j + 0.5) * cell
+            cz = (i + 0.5) * cell
+            d = f + math.sqrt((cx - x) ** 2 + (cz - z) ** 2)
+            if d < best:
+                # a short hop: only solids block it (the start may sit in a non-navigable cell
+                # that the agent's disc still fits in)
+                if _free_mask_segment(cells, object_index, -1, x, z, cx, cz, cell):
+                    best = d
+    return best
+
+
+@nb.njit(cache=True)
+def _waypoint(nav, field, targets, cell, x, z, lookahead):
+    nz, nx = nav.shape
+    # a target in sight within the lookahead: go straight to it
+    bt = -1
+    bd = np.inf
+    for k in range(targets.shape[0]):
+        d = math.sqrt((targets[k, 0] - x) ** 2 + (targets[k, 1] - z) ** 2)
+        if d <= lookahead and d < bd and _segment_clear(nav, x, z, targets[k, 0], targets[k, 1], cell, True):
+            bd = d
+            bt = k
+    if bt >= 0:
+        return targets[bt, 0], targets[bt, 1], True
+    r = int(math.ceil(lookahead / cell))
+    i0 = int(math.floor(z / cell))
+    j0 = int(math.floor(x / cell))
+    best = np.inf
+    bx = x
+    bz = z
+    for i in range(max(0, i0 - r), min(nz, i0 + r + 1)):
+        for j in range(max(0, j0 - r), min(nx, j0 + r + 1)):
+            f = field[i, j]
+            if not nav[i, j] or not f < best:
+                continue
+            cx = (j + 0.5) * cell
+            cz = (i + 0.5) * cell
+            if (cx - x) ** 2 + (cz - z) ** 2 > lookahead * lookahead:
+                continue
+            if _segment_clear(nav, x, z, cx, cz, cell, True):
+                best = f
+                bx = cx
+                bz = cz
+    return bx, bz, best < np.inf
+
+
+# ----------------------------------------------------------------------------- public API
+def _targets_array(targets_xz) -> np.ndarray:
+    t = np.asarray(targets_xz, dtype=np.float64)
+    if t.ndim == 1 and t.shape[0] == 2:
+        t = t[None]
+    if t.ndim != 2 or t.shape[1] != 2:
+        raise ValueError(f"targets_xz must be [K, 2] (x, z), got shape {t.shape}")
+    if not np.all(np.isfinite(t)):
+        raise ValueError("targets_xz contains non-finite values")
+    return t
+
+
+def _check_inside(home: Home, xz: np.ndarray, what: str) -> None:
+    sx, sz = home.size_m
+    bad = (xz[:, 0] < 0) | (xz[:, 1] < 0) | (xz[:, 0] >= sx) | (xz[:, 1] >= sz)
+    if np.any(bad):
+        raise ValueError(f"{what} outside the home {home.home_id!r} (x in [0, {sx:.2f}), z in [0, {sz:.2f})): "
+                         f"{xz[bad][:3].tolist()}")
+
+
+def distance_field(home: Home, targets_xz: np.ndarray, neighbourhood_radius: int = NEIGHBOURHOOD) -> DistanceField:
+    """Metres from every cell centre to the nearest target, over ``home.navigable``.
+
+    targets_xz: float [K, 2] (x, z) metres, normally navigable points (view points). A target off
+    the navigable area still seeds the navigable cells within ``SEED_RADIUS`` that see it.
+    Returns a :class:`DistanceField` float32 [nz, nx]; np.inf where unreachable (and on every
+    non-navigable cell). K = 0 gives an all-inf field.
+    """
+    t = _targets_array(targets_xz) if len(np.asarray(targets_xz).reshape(-1)) else np.zeros((0, 2))
+    _check_inside(home, t, "targets_xz")
+    moves, lengths, ptr, check = neighbourhood(neighbourhood_radius)
+    nav = np.ascontiguousarray(home.navigable, dtype=np.bool_)
+    d = _dijkstra(nav, t, float(home.cell_size), SEED_RADIUS, moves, lengths, ptr, check)
+    return DistanceField(d.astype(np.float32), t)
+
+
+def sample_field(home: Home, field: np.ndarray, xz) -> float:
+    """The field's distance at a continuous point (x, z): the minimum of field[q] + |p - centre(q)|
+    over navigable cells q in the 5x5 block around p reachable in a straight hop, and, for a
+    :class:`DistanceField`, the exact distance to any target within ``EXACT_RADIUS`` in navigable
+    line of sight. np.inf if nothing is reachable."""
+    p = np.asarray(xz, dtype=np.float64).reshape(-1)
+    if p.shape != (2,):
+        raise ValueError(f"xz must be a point (x, z), got shape {np.shape(xz)}")
+    if field.shape != home.shape:
+        raise ValueError(f"field shape {field.shape} does not match home {home.home_id!r} grid {home.shape}")
+    targets = getattr(field, "targets", np.zeros((0, 2)))
+    return float(_sample(np.ascontiguousarray(home.navigable, dtype=np.bool_), np.ascontiguousarray(home.cells),
+                         np.ascontiguousarray(home.object_index), np.asarray(field, dtype=np.float32), np.asarray(targets, np.float64),
+                         float(home.cell_size), float(p[0]), float(p[1]), EXACT_RADIUS))
+
+
+def geodesic_distance(home: Home, a_xz, b_xz) -> float:
+    """Shortest navigable path length (metres) from a to b; np.inf if b is unreachable from a."""
+    b = _targets_array(b_xz)
+    _check_inside(home, b, "b_xz")
+    return sample_field(home, distance_field(home, b), a_xz)
+
+
+def line_of_sight(home: Home, a_xz, b_xz, ignore_object: int = -1) -> bool:
+    """True if no solid cell (wall, furniture, object, outside) lies on the segment a-b (2D, cells
+    touched by the segment, ends included). ``ignore_object``: an index into ``home.objects`` whose
+    cells do not block (to test whether that object is visible from a)."""
+    a = np.asarray(a_xz, dtype=np.float64).reshape(-1)
+    b = np.asarray(b_xz, dtype=np.float64).reshape(-1)
+    return bool(_free_mask_segment(np.ascontiguousarray(home.cells), np.ascontiguousarray(home.object_index),
+                                   int(ignore_object), float(a[0]), float(a[1]), float(b[0]), float(b[1]),
+                                   float(home.cell_size)))
+
+
+def navigable_segment(home: Home, a_xz, b_xz) -> bool:
+    """True if every cell the segment a-b touches is navigable, except the two end cells."""
+    a = np.asarray(a_xz, dtype=np.float64).reshape(-1)
+    b = np.asarray(b_xz, dtype=np.float64).reshape(-1)
+    return bool(_segment_clear(np.ascontiguousarray(home.navigable, dtype=np.bool_), float(a[0]), float(a[1]),
+                               float(b[0]), float(b[1]), float(home.cell_size), True))
+
+
+def next_waypoint(home: Home, field: np.ndarray, xz, lookahead: float = 1.0) -> tuple[float, float]:
+    """A point down the field from (x, z) for a path follower: the nearest target if one is in
+    navigable line of sight within ``lookahead`` metres, else the centre of the navigable cell with
+    the lowest field value within ``lookahead`` that is reachable in a straight navigable line.
+    Returns (x, z) unchanged when nothing around is reachable (e.g. the field is inf here)."""
+    p = np.asarray(xz, dtype=np.float64).reshape(-1)
+    if field.shape != home.shape:
+        raise ValueError(f"field shape {field.shape} does not match home {home.home_id!r} grid {home.shape}")
+    targets = getattr(field, "targets", np.zeros((0, 2)))
+    x, z, _ = _waypoint(np.ascontiguousarray(home.navigable, dtype=np.bool_), np.asarray(field, dtype=np.float32),
+                        np.asarray(targets, np.float64), float(home.cell_size), float(p[0]), float(p[1]),
+                        float(lookahead))
+    return float(x), float(z)
