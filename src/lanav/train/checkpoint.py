@@ -346,11 +346,13 @@ def check_weights(model: nn.Module, ck: LoadedCheckpoint, strict: bool = True) -
     m = _unwrap(model)
     wfile = ck.path / WEIGHTS_FILE
     mine = _model_meta(m)
-    for key in ("backbone", "state_kind"):
-        if key in mine and key in ck.meta and mine[key] != ck.meta[key]:
-            raise CheckpointError(
-                f"{str(wfile)!r} holds a policy with {key} {ck.meta[key]!r}, but the model has {mine[key]!r}"
-            )
+
+    def differs(key: str) -> bool:
+        return key in mine and key in ck.meta and mine[key] != ck.meta[key]
+
+    if differs("backbone"):
+        raise CheckpointError(f"{str(wfile)!r} holds a policy with backbone {ck.meta['backbone']!r}, "
+                              f"but the model has backbone {mine['backbone']!r}")
     expected = m.state_dict()
     missing = sorted(set(expected) - set(ck.weights))
     unexpected = sorted(set(ck.weights) - set(expected))
@@ -372,6 +374,9 @@ def check_weights(model: nn.Module, ck: LoadedCheckpoint, strict: bool = True) -
         problems.append(f"unexpected keys {few(unexpected)}")
     if problems:
         raise CheckpointError(f"{str(wfile)!r} does not fit the model: " + "; ".join(problems))
+    if differs("state_kind"):  # same tensors, other structure (e.g. heads, window): would load but mean something else
+        raise CheckpointError(f"{str(wfile)!r} holds a backbone of kind {ck.meta['state_kind']!r}, "
+                              f"but the model's is {mine['state_kind']!r}")
 
 
 def load_weights(model: nn.Module, ck: LoadedCheckpoint, strict: bool = True) -> None:
