@@ -23,12 +23,14 @@ def _fmt_time(s: float) -> str:
 
 class TrainLogger:
     def __init__(self, out_dir: str | Path, total_steps: int, enabled: bool = True, tensorboard: bool = True,
-                 stream=None):
+                 stream=None, min_interval_s: float = 2.0):
         self.enabled = enabled
         self.total_steps = total_steps
         self.stream = stream or sys.stdout
         self.t_start = time.perf_counter()
         self.step_start = 0
+        self.min_interval_s = min_interval_s
+        self._last_print = -float("inf")
         self.tb = None
         self.jsonl = None
         if not enabled:
@@ -61,9 +63,14 @@ class TrainLogger:
         self.jsonl.write(json.dumps(rec) + "\n")
         self.jsonl.flush()
 
-    def progress(self, step: int, stage: str, extra: str = "") -> None:
+    def progress(self, step: int, stage: str, extra: str = "", force: bool = False) -> None:
+        """One progress line, at most every ``min_interval_s`` seconds (``force`` or the last step: always)."""
         if not self.enabled:
             return
+        now = time.perf_counter()
+        if not force and step < self.total_steps and now - self._last_print < self.min_interval_s:
+            return
+        self._last_print = now
         sps = self.steps_per_second(step)
         eta = (self.total_steps - step) / sps if sps > 0 else float("inf")
         frac = min(1.0, step / max(1, self.total_steps))

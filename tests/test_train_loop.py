@@ -1,0 +1,147 @@
+"""The training loop on the fake corridor env: smoke run, bit-exact resume, 2-process DD-PPO."""
+
+from __future__ import annotations
+
+import os
+import socket
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+import torch.multiprocessing as mp
+
+from lanav.config import load_config
+from lanav.policy.lanav_policy import LANavPolicy
+from lanav.train import checkpoint as ckpt
+from lanav.train.evaluate import evaluate_on_env, make_actor
+from lanav.train.fake_env import CorridorVectorEnv
+from lanav.train.trainer import Trainer
+
+HERE = Path(__file__).resolve().parent
+
+OVERRIDES = ["rollout.num_envs=4", "model.context_length=6", "model.backbone=gru", "dagger.total_steps=96",
+             "ppo.total_steps=96", "checkpoint.interval_steps=48", "eval.interval_steps=48", "eval.episodes=4",
+             "ppo.critic_warmup_start=0", "ppo.critic_update_start=1", "ppo.actor_warmup_start=1",
+             "ppo.actor_update_start=2", "logging.tensorboard=false", "logging.progress=false", "num_threads=1"]
+
+
+def make_env(cfg, n, seed):
+    return CorridorVectorEnv(n, length=5, max_steps=8, size=8, seed=seed)
+
+
+def make_policy(cfg, device):
+    return LANavPolicy(cfg.model)
+
+
+def evaluate(kind, policy):
+    return evaluate_on_env(make_actor(kind, policy), CorridorVectorEnv(4, length=5, max_steps=8, size=8, seed=7), 4)
+
+
+def tiny_cfg(*extra):
+    return load_config("tiny", OVERRIDES + list(extra))
+
+
+def trainer(out, *extra, **kw):
+    return Trainer(tiny_cfg(*extra), out_dir=out, make_env=make_env, make_policy=make_policy, evaluate=evaluate, **kw)
+
+
+def weights(t: Trainer) -> dict[str, torch.Tensor]:
+    return {k: v.detach().clone() for k, v in t.policy.state_dict().items()}
+
+
+def test_smoke_train_writes_logs_and_checkpoints(tmp_path):
+    t = trainer(tmp_path)
+    before = weights(t)
+    res = t.run()
+    assert res["counters"]["stage"] == 2 and res["counters"]["env_steps"] == 192   # 4 envs x 6 steps x 8 updates
+    after = weights(t)
+    assert any(not torch.equal(before[k], after[k]) for k in before)
+    lines = (tmp_path / "log.jsonl").read_text().splitlines()
+    tags = {__import__("json").loads(l)["tag"] for l in lines}
+    assert {"train_dagger", "train_ppo", "val"} <= tags
+    assert (tmp_path / "checkpoints" / "latest.json").is_file() and (tmp_path / "checkpoints" / "best.json").is_file()
+    ck = ckpt.load_checkpoint(tmp_path / "checkpoints", model=t.policy)
+    assert ck.counters["env_steps"] == 192 and ck.config["model"]["backbone"] == "gru"
+    final = t.final_evaluation()
+    t.close()
+    assert final["expert"]["sr"] == 1.0 and set(final) == {"policy", "random", "expert"}
+
+
+def test_ppo_lr_follows_warmup_schedule(tmp_path):
+    t = trainer(tmp_path, "ppo.lr=1e-3", "ppo.linear_lr_decay=false")
+    opt = t.make_optimizer("ppo")
+    assert t.set_lr(opt, "ppo", 0, 10) == {"lr_actor": 0.0, "lr_critic": 0.0}
+    lrs = t.set_lr(opt, "ppo", 1, 10)
+    assert lrs["lr_critic"] == pytest.approx(1e-3) and lrs["lr_actor"] == 0.0
+    assert t.set_lr(opt, "ppo", 5, 10)["lr_actor"] == pytest.approx(1e-3)
+    critic_ids = {id(p) for p in t.policy.critic.parameters()}
+    assert {id(p) for p in opt.param_groups[1]["params"]} == critic_ids
+    t.close()
+
+
+def test_resume_reproduces_uninterrupted_run_bit_for_bit(tmp_path):
+    full = trainer(tmp_path / "full")
+    full.run()
+    full.close()
+    # killed after 3 updates (mid-segment: segments are 2 updates), then resumed to the end; the stop
+    # also crosses the DAgger -> PPO boundary on the resumed side
+    part = trainer(tmp_path / "part", stop_after_updates=3)
+    assert part.run()["stopped"]
+    part.close()
+    resumed = trainer(tmp_path / "part")
+    resumed.run(resume=True)
+    resumed.close()
+    a, b = weights(full), weights(resumed)
+    assert a.keys() == b.keys()
+    for k in a:
+        assert torch.equal(a[k], b[k]), f"weights differ after resume: {k}"
+    # a resumed run with another model refuses the checkpoint
+    other = trainer(tmp_path / "part", "model.d_model=24")
+    with pytest.raises(ckpt.CheckpointError):
+        other.run(resume=True)
+    other.close()
+
+
+def test_resume_without_checkpoint_is_a_clear_error(tmp_path):
+    t = trainer(tmp_path / "empty")
+    with pytest.raises(FileNotFoundError, match="latest.json"):
+        t.run(resume=True)
+    t.close()
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _dist_worker(rank: int, world: int, port: int, out: str) -> None:
+    sys.path.insert(0, str(HERE))
+    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), WORLD_SIZE=str(world),
+                      LOCAL_RANK=str(rank))
+    torch.set_num_threads(1)
+    t = Trainer(tiny_cfg("checkpoint.interval_steps=0", "eval.interval_steps=0"), out_dir=out,
+                make_env=make_env, make_policy=make_policy, evaluate=evaluate)
+    t.run()
+    torch.save({"weights": t.policy.state_dict(), "actions": t.buffer.actions.clone(),
+                "steps": t.counters.env_steps}, Path(out) / f"rank{rank}.pt")
+    t.close()
+    t.ctx.close()
+
+
+def test_two_process_ddppo_keeps_weights_identical(tmp_path):
+    port = _free_port()
+    mp.start_processes(_dist_worker, args=(2, port, str(tmp_path)), nprocs=2, join=True, start_method="spawn")
+    r0 = torch.load(tmp_path / "rank0.pt")
+    r1 = torch.load(tmp_path / "rank1.pt")
+    # each rank stepped its own envs (different seeds), yet the weights stayed identical
+    assert not torch.equal(r0["actions"], r1["actions"])
+    for k in r0["weights"]:
+        assert torch.equal(r0["weights"][k], r1["weights"][k]), k
+    # env steps count both ranks: 2 ranks x 4 envs x 6 steps per update, 96 steps per stage -> 2 updates
+    assert r0["steps"] == 2 * (2 * 4 * 6 * 2)
+    single = trainer(tmp_path / "single", "checkpoint.interval_steps=0", "eval.interval_steps=0")
+    single.run()
+    single.close()
+    assert any(not torch.equal(single.policy.state_dict()[k], r0["weights"][k]) for k in r0["weights"])
