@@ -25,7 +25,8 @@ def _pack(q, k, v, g, beta, initial_state, episode_start):
     h0 = None
     if initial_state is not None:
         zero = initial_state.new_zeros(1, H, K, V)
-        h0 = torch.cat([zero, initial_state])[first_of_row + 1].to(torch.float32)
+        h0 = torch.cat([zero, initial_state])[first_of_row + 1]
+        h0 = h0.to(torch.promote_types(h0.dtype, torch.float32))
     return (flat(q), flat(k), flat(v), flat(g), flat(beta)), h0, cu, last_of_row
 
 
