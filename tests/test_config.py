@@ -119,3 +119,19 @@ def test_dump_round_trips():
     # overrides on an existing object, returning a new one
     d = apply_overrides(c, ["seed=3"])
     assert d.seed == 3 and c.seed == 0 and dataclasses.replace(d, seed=0) == c
+
+
+@pytest.mark.parametrize("override, words", [
+    ("model.backbone=lstm", ["model.backbone", "unknown backbone 'lstm'", "wsla"]),
+    ("model.backbone_options.heads=2", ["backbone_options", "'heads'", "num_heads"]),
+    ("model.d_model=30", ["divisible by num_heads"]),
+    ("rollout.num_envs=0", ["'rollout.num_envs' must be >= 1"]),
+    ("dagger.beta=1.5", ["'dagger.beta'", "[0, 1]"]),
+    ("stages=[]", ["'stages'"]),
+    ("model.image_encoder=siglip", ["'model.siglip_path'"]),
+])
+def test_cross_field_checks_name_the_key(override, words):
+    with pytest.raises(ConfigError) as e:
+        load_config("cpu", [override])
+    for w in words:
+        assert w in str(e.value), (w, str(e.value))

@@ -437,11 +437,46 @@ def load_preset_dict(name_or_path: str | os.PathLike, _seen: tuple[Path, ...] = 
     return data
 
 
+_POSITIVE = ("model.d_model", "model.n_layers", "model.context_length", "model.prev_action_dim", "model.cnn.out_dim",
+             "rollout.num_envs", "dagger.epochs", "dagger.num_mini_batch", "ppo.ppo_epoch", "ppo.num_mini_batch",
+             "eval.num_envs", "sim.width", "sim.height", "sim.max_steps")
+
+
+def validate_config(cfg: Config) -> Config:
+    """Cross-field checks a type cannot express; ConfigError naming the key. Returns ``cfg``."""
+    for key in _POSITIVE:
+        obj = cfg
+        for part in key.split("."):
+            obj = getattr(obj, part)
+        if obj < 1:
+            raise ConfigError(f"config key {key!r} must be >= 1, got {obj!r}")
+    if cfg.rollout.length is not None and cfg.rollout.length < 1:
+        raise ConfigError(f"config key 'rollout.length' must be >= 1 or null, got {cfg.rollout.length!r}")
+    if not cfg.stages:
+        raise ConfigError("config key 'stages' must name at least one stage ('dagger', 'ppo')")
+    if not 0.0 <= cfg.dagger.beta <= 1.0:
+        raise ConfigError(f"config key 'dagger.beta' must lie in [0, 1], got {cfg.dagger.beta!r}")
+    m = cfg.model
+    if m.image_encoder == "siglip" or m.text_encoder == "siglip":
+        if not m.siglip_path:
+            raise ConfigError("config key 'model.siglip_path' must name a SigLIP checkpoint (a local directory, or a hub "
+                              "id in the local HF cache) when a SigLIP encoder is selected")
+    from lanav.backbones.registry import resolved_options  # light: imports no mixer
+
+    opts = dict(m.backbone_options)
+    opts.setdefault("context_length", m.context_length)
+    try:
+        resolved_options(m.backbone, m.d_model, m.n_layers, **opts)
+    except ValueError as e:
+        raise ConfigError(f"config keys 'model.backbone' / 'model.backbone_options': {e}") from None
+    return cfg
+
+
 def load_config(preset: str | os.PathLike | None = None, overrides: list[str] | tuple[str, ...] = ()) -> Config:
     """Defaults <- preset (name in configs/ or YAML path; None: defaults only) <- ``key=value`` overrides."""
     data = load_preset_dict(preset) if preset is not None else {}
     try:
-        return from_dict(Config, apply_overrides_to_dict(data, list(overrides)))
+        return validate_config(from_dict(Config, apply_overrides_to_dict(data, list(overrides))))
     except ConfigError as e:
         if preset is not None:
             raise ConfigError(f"{e} (in config {str(preset)!r} with overrides {list(overrides)})") from None
@@ -450,4 +485,4 @@ def load_config(preset: str | os.PathLike | None = None, overrides: list[str] | 
 
 def config_from_dict(data: dict) -> Config:
     """A ``Config`` from a resolved dump (e.g. the one stored in a checkpoint)."""
-    return from_dict(Config, data)
+    return validate_config(from_dict(Config, data))
