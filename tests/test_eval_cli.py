@@ -62,7 +62,7 @@ def test_evaluate_checkpoint_writes_and_resumes(tmp_path):
     assert again.summaries["val_unseen"].sr == res.summaries["val_unseen"].sr
     # other settings into the same folder are refused
     with pytest.raises(ValueError, match="other settings"):
-        bad = EvalOptions(num_envs=4, progress=False, num_episodes=3)
+        bad = EvalOptions(num_envs=4, progress=False, seed=5)
         evaluate_checkpoint(ck, bad, tmp_path / "out", label="run", env_factory=factory, datasets=DATA)
 
 

@@ -55,22 +55,29 @@ def cost_sweep(names: Sequence[str] = paper.BACKBONE_ORDER, ls: Sequence[int] = 
     return rows
 
 
-def efficiency_table(rows: Sequence[CostRow], ls_shown: Sequence[int] = (100, 500, 1000)) -> str:
-    """Markdown: params (M) and GFLOPs/action at a few l, with the paper's GFLOPs beside."""
+def _params(n: int) -> str:
+    return f"{n / 1e6:.2f} M" if n >= 1e6 else f"{n / 1e3:.1f} K"
+
+
+def efficiency_table(rows: Sequence[CostRow], ls_shown: Sequence[int] = (100, 500, 1000), with_paper: bool = True) -> str:
+    """Markdown: params and GFLOPs/action at a few l, with the paper's GFLOPs beside (paper dimensions only)."""
     labels = list(dict.fromkeys(r.backbone for r in rows))
-    header = ["Backbone", "Params (M)"] + [f"GFLOPs/action l={l}" for l in ls_shown] + [f"paper l={l}" for l in ls_shown]
+    header = ["Backbone", "Params"] + [f"GFLOPs/action l={l}" for l in ls_shown]
+    if with_paper:
+        header += [f"paper l={l}" for l in ls_shown]
     out = []
     for lab in labels:
         by_l = {r.l: r for r in rows if r.backbone == lab}
         p = next(r.params for r in rows if r.backbone == lab)
-        cells = [lab, f"{p / 1e6:.2f}"]
+        cells = [lab, _params(p)]
         cells += [f"{by_l[l].gflops:.4g}" if l in by_l else "-" for l in ls_shown]
-        cells += [f"{by_l[l].paper_gflops:g}" if l in by_l and by_l[l].paper_gflops is not None else "-" for l in ls_shown]
+        if with_paper:
+            cells += [f"{by_l[l].paper_gflops:g}" if l in by_l and by_l[l].paper_gflops is not None else "-" for l in ls_shown]
         out.append(cells)
     return markdown_table(header, out)
 
 
-def plot_efficiency(rows: Sequence[CostRow], path: str | Path) -> Path:
+def plot_efficiency(rows: Sequence[CostRow], path: str | Path, with_paper: bool = True) -> Path:
     """Two panels: parameters per backbone (left), GFLOPs/action against l (right, log scale)."""
     import matplotlib
 
@@ -83,14 +90,16 @@ def plot_efficiency(rows: Sequence[CostRow], path: str | Path) -> Path:
     a1.bar(range(len(labels)), params, color="#4c72b0")
     a1.set_xticks(range(len(labels)), labels, rotation=35, ha="right", fontsize=8)
     a1.set_ylabel("parameters (M)")
+    a1.set_yscale("log")
     a1.set_title("Backbone parameters")
     for lab in labels:
         rs = sorted((r for r in rows if r.backbone == lab), key=lambda r: r.l)
         a2.plot([r.l for r in rs], [r.gflops for r in rs], marker="o", ms=3, label=lab)
-    pts = [(l, v) for l, v in paper.EFFICIENCY_GFLOPS["transformer"].items()]
-    a2.scatter([p[0] for p in pts], [p[1] for p in pts], marker="*", s=120, c="red", zorder=5, label="paper: Transformer")
-    w = paper.EFFICIENCY_GFLOPS["wsla"]
-    a2.scatter(list(w), list(w.values()), marker="*", s=120, c="teal", zorder=5, label="paper: WSLA")
+    if with_paper:
+        pts = [(l, v) for l, v in paper.EFFICIENCY_GFLOPS["transformer"].items()]
+        a2.scatter([p[0] for p in pts], [p[1] for p in pts], marker="*", s=120, c="red", zorder=5, label="paper: Transformer")
+        w = paper.EFFICIENCY_GFLOPS["wsla"]
+        a2.scatter(list(w), list(w.values()), marker="*", s=120, c="teal", zorder=5, label="paper: WSLA")
     a2.set_yscale("log")
     a2.set_xlabel("context length l")
     a2.set_ylabel("GFLOPs / action")

@@ -46,6 +46,7 @@ class EvalOptions:
         parts = ["det" if self.deterministic else f"sample{self.seed}",
                  f"l{self.context_length}" + ("" if self.context_length is None else f"{self.context_mode}"),
                  self.style if self.dataset_root is None else "data-" + _slug(Path(self.dataset_root).name)]
+        parts.append("nall" if self.num_episodes is None else f"n{self.num_episodes}")
         if self.max_steps is not None:
             parts.append(f"T{self.max_steps}")
         if self.sliding:

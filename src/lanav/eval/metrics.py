@@ -196,3 +196,23 @@ def paired_delta(a: Mapping[str, Summary], b: Mapping[str, Summary]) -> dict[str
     if set(a) != set(b):
         raise ValueError(f"paired difference needs the same groups; got {sorted(a)} and {sorted(b)}")
     return {k: {"sr": a[k].sr - b[k].sr, "spl": a[k].spl - b[k].spl} for k in a}
+
+
+# ---------------------------------------------------------------- JSON round trips (study state -> report)
+def _num(v) -> float:
+    return math.nan if v is None else float(v)
+
+
+def summary_from_json(d: Mapping) -> Summary:
+    return Summary(int(d["n"]), _num(d["sr"]), _num(d["spl"]), _num(d["soft_spl"]), _num(d["distance_to_goal"]),
+                   _num(d["num_steps"]))
+
+
+def mean_std_from_json(d: Mapping) -> MeanStd:
+    return MeanStd(_num(d["mean"]), _num(d["std"]), int(d["n"]))
+
+
+def seed_row_from_json(d: Mapping) -> SeedRow:
+    return SeedRow(d["backbone"], int(d["n_seeds"]),
+                   {s: {m: mean_std_from_json(v) for m, v in ms.items()} for s, ms in d["splits"].items()},
+                   mean_std_from_json(d["avg_sr"]), mean_std_from_json(d["avg_spl"]))

@@ -1,0 +1,209 @@
+"""The study report: every table and figure of the paper's simulation section, ours beside the paper's.
+
+Rendered from the study state (``study.json``) alone, so it can be rewritten at any time
+(``lanav study --report-only``). Statements in the text are computed from the numbers (which backbone
+is ahead, by how much, whether the paper's ordering holds); nothing is asserted that the numbers do
+not say. Small budgets give noisy numbers: the episode counts are printed with every table.
+"""
+
+from __future__ import annotations
+
+import html as html_lib
+import math
+from pathlib import Path
+from typing import Any, Mapping
+
+from lanav.eval import paper_numbers as paper
+from lanav.eval.metrics import DISTANCE_BINS, VAL_SPLITS, mean_std_from_json, seed_row_from_json, summary_from_json
+from lanav.eval.tables import ablation_table, distance_table, hssd_table, markdown_table, table1
+
+
+def _f(v, d=1) -> str:
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{d}f}"
+
+
+def _section_setup(state: Mapping, elapsed: float | None) -> list[str]:
+    c = state.get("config", {})
+    pb = paper.PAPER_BUDGET
+    lines = ["## What was run", "",
+             markdown_table(["", "this study", "the paper"], [
+                 ["benchmark", "embedded OVON (procedural homes, lanav.sim)", "HM3D-OVON (habitat-sim)"],
+                 ["preset", str(c.get("preset")), "paper (d=512, 4 layers, SigLIP)"],
+                 ["training per run", f"DAgger {c.get('train_steps')} + PPO {c.get('ppo_steps')} env steps",
+                  f"DAgger {pb['dagger_steps'] / 1e6:.0f}M + PPO {pb['ppo_steps'] / 1e6:.0f}M steps"],
+                 ["seeds", ", ".join(str(s) for s in c.get("seeds", [])), str(pb["seeds"])],
+                 ["episodes per split", str(c.get("eval_episodes")), "~3,000"],
+                 ["wall time", f"{elapsed / 60:.1f} min" if elapsed else "-", "8 x A100"],
+             ]), "",
+             "Paper numbers are from HM3D-OVON at the paper's budget; ours are from the embedded benchmark at a CPU budget "
+             "several orders of magnitude smaller. Compare orderings and trends, not absolute values.", ""]
+    return lines
+
+
+def _section_table1(res: Mapping) -> list[str]:
+    rows = [seed_row_from_json(r) for r in res["table1"]]
+    n = next(iter(res["per_checkpoint"].values()))["splits"] if res["per_checkpoint"] else {}
+    lines = ["## Table 1: policy backbones (SR / SPL per split, Avg = mean SR over the three splits)", "",
+             table1(rows, VAL_SPLITS, n_episodes={k: v["n"] for k, v in n.items()}), ""]
+    ours = {r.backbone: r.avg_sr.mean for r in rows}
+    if ours:
+        order = sorted(ours, key=lambda b: -ours[b])
+        text = paper.TITLES.get(order[0], order[0]) + f" ({ours[order[0]]:.1f})"
+        for prev, b in zip(order, order[1:]):
+            text += (" = " if abs(ours[prev] - ours[b]) < 0.05 else " > ") + f"{paper.TITLES.get(b, b)} ({ours[b]:.1f})"
+        lines.append("Our ranking by Avg SR: " + text + ".")
+        p_order = sorted([b for b in ours if b in paper.TABLE1], key=lambda b: -paper.TABLE1[b]["avg"][0])
+        lines.append("The paper's ranking of the same backbones: " + " > ".join(paper.TITLES[b] for b in p_order) + ".")
+        if "wsla" in ours and "transformer" in ours:
+            d = ours["wsla"] - ours["transformer"]
+            lines.append(f"WSLA - Transformer Avg SR: ours {d:+.1f}, paper {paper.TABLE1['wsla']['avg'][0] - paper.TABLE1['transformer']['avg'][0]:+.1f}.")
+        lines.append("")
+    return lines
+
+
+def _section_distance(res: Mapping) -> list[str]:
+    if "skipped" in res:
+        return ["## Distance-stratified evaluation", "", f"Skipped: {res['skipped']}.", ""]
+    a = {k: summary_from_json(v) for k, v in res["bins"]["wsla"].items()}
+    b = {k: summary_from_json(v) for k, v in res["bins"]["transformer"].items()}
+    pos = sum(1 for k in a if a[k].n and b[k].n and a[k].sr > b[k].sr)
+    filled = sum(1 for k in a if a[k].n and b[k].n)
+    return ["## Distance-stratified evaluation (pooled over seeds and splits; Δ = WSLA - Transformer)", "",
+            distance_table("wsla", a, "transformer", b), "",
+            f"WSLA's SR is higher in {pos} of the {filled} bins with episodes (the paper: 3 of 3, with Δ growing with distance).", ""]
+
+
+def _section_memory(res: Mapping) -> list[str]:
+    r = res["results"]
+    ls = [k for k in r if k != "wsla_l_test"]
+    rows = [[f"Transformer, l = {k}", _f(r[k]["avg_sr"]), _f(r[k]["avg_spl"])] for k in ls]
+    if "wsla_l_test" in r:
+        w = r["wsla_l_test"]
+        rows.append(["WSLA (trained with the preset's l), l_test = full", _f(w["full"]["avg_sr"]), _f(w["full"]["avg_spl"])])
+        rows.append(["WSLA, same weights, l_test = 1 (memory cut)", _f(w["1"]["avg_sr"]), _f(w["1"]["avg_spl"])])
+    lines = ["## Memory matters", "",
+             f"Same budget and rollout length ({res.get('rollout_length')} steps); only the attention window differs.", "",
+             markdown_table(["Policy", "Avg SR", "Avg SPL"], rows), ""]
+    if len(ls) == 2:
+        lo, hi = sorted(ls, key=int)
+        d = r[hi]["avg_sr"] - r[lo]["avg_sr"]
+        verdict = "higher than" if d > 0 else "equal to" if d == 0 else "lower than"
+        lines.append(f"Avg SR with l = {hi} is {verdict} with l = {lo} ({d:+.1f} points); "
+                     "the issue expects the memoryless policy to be clearly worse.")
+        lines.append("")
+    return lines
+
+
+def _section_context(res: Mapping) -> list[str]:
+    return ["## Context length (SR averaged over the splits against l_test, one curve per l_train)", "",
+            "l_test: the Transformer's attention window; for recurrent backbones the output is recomputed from a zero "
+            "state over the last l_test tokens (lanav.eval.context). l_test at or above the episode cap changes nothing.", "",
+            res["table"], "", "![context scaling](context_scaling.png)", ""]
+
+
+def _section_ablation(res: Mapping) -> list[str]:
+    ours = {k: mean_std_from_json(v) for k, v in res["avg_sr"].items() if v is not None}
+    lines = ["## WSLA ablation (Avg SR)", "", ablation_table(ours), ""]
+    if all(k in ours for k in ("none", "uniform", "learned")):
+        seq = [ours[k].mean for k in ("none", "uniform", "learned")]
+        if seq[0] < seq[1] < seq[2]:
+            how = "increasing at each step, as in the paper"
+        elif seq[0] == seq[1] == seq[2]:
+            how = "flat: no difference between the variants at this budget"
+        else:
+            how = "not increasing at each step, unlike the paper"
+        lines.append(f"Ours: {seq[0]:.1f} -> {seq[1]:.1f} -> {seq[2]:.1f} ({how}).")
+        lines.append("")
+    return lines
+
+
+def _section_efficiency(res: Mapping) -> list[str]:
+    d = res["ours_dims"]
+    return ["## Efficiency (parameters and FLOPs per action; backbone only, lanav.backbones.cost)", "",
+            "Paper dimensions (d = 512, 4 layers):", "", res["table_paper_dims"], "",
+            "![efficiency](efficiency.png)", "",
+            f"The study's dimensions (d = {d['d_model']}, {d['n_layers']} layers):", "", res["table_ours_dims"], "",
+            "![efficiency, our dims](efficiency_ours.png)", "",
+            "Transformer[recompute] re-runs the whole window each step (how the paper counts it); [kv_cache] is what "
+            "our acting form does. Our formula counts matmuls only (see lanav.backbones.cost), so it sits below the "
+            "paper's totals.", ""]
+
+
+def _section_trajectories(res: Mapping) -> list[str]:
+    if "skipped" in res:
+        return ["## Paired trajectories", "", f"Skipped: {res['skipped']}.", ""]
+    lines = ["## Paired trajectories (red: Transformer, teal: WSLA; orange circle: start; crosses: ends; yellow: goal views)", ""]
+    lines += [f"![{m}]({m})" for m in res["maps"]]
+    if res.get("video"):
+        lines += ["", f"Egocentric video of WSLA on the first episode: [{res['video']}]({res['video']})"]
+    return lines + [""]
+
+
+def _section_transfer(res: Mapping) -> list[str]:
+    if "skipped" in res:
+        return ["## Transfer to hssd-style homes", "", f"Skipped: {res['skipped']}.", ""]
+    ours = {s: {p: summary_from_json(v) for p, v in d.items()} for s, d in res.items()}
+    return ["## Transfer to hssd-style homes (val_seen of the hssd-style dataset)", "", hssd_table(ours), ""]
+
+
+def write_report(state: Mapping[str, Any], out_dir: str | Path, html: bool = True, elapsed: float | None = None) -> Path:
+    """Write ``report.md`` (and ``report.html``) into ``out_dir`` from a study state."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    res = state.get("results", {})
+    md = ["# LANav study report", ""]
+    md += _section_setup(state, elapsed)
+    sections = [("eval_main", _section_table1), ("distance", _section_distance), ("memory", _section_memory),
+                ("context", _section_context), ("ablation", _section_ablation), ("efficiency", _section_efficiency),
+                ("trajectories", _section_trajectories), ("transfer", _section_transfer)]
+    for key, fn in sections:
+        if key in res:
+            md += fn(res[key])
+        else:
+            md += [f"## {key}", "", "Not run in this study.", ""]
+    text = "\n".join(md)
+    path = out / "report.md"
+    path.write_text(text)
+    if html:
+        (out / "report.html").write_text(markdown_to_html(text))
+    return path
+
+
+def markdown_to_html(text: str) -> str:
+    """A minimal renderer for what the report uses: headings, tables, images, links, paragraphs."""
+    import re
+
+    out = ["<html><head><meta charset='utf-8'><title>LANav study report</title><style>"
+           "body{font-family:sans-serif;max-width:1100px;margin:auto} table{border-collapse:collapse}"
+           "td,th{border:1px solid #bbb;padding:2px 6px;font-size:13px} img{max-width:100%}</style></head><body>"]
+    lines = text.split("\n")
+    i = 0
+
+    def inline(s: str) -> str:
+        s = html_lib.escape(s)
+        s = re.sub(r"!\[([^\]]*)\]\(([^)]+)\)", r"<img alt='\1' src='\2'>", s)
+        return re.sub(r"\[([^\]]*)\]\(([^)]+)\)", r"<a href='\2'>\1</a>", s)
+
+    while i < len(lines):
+        ln = lines[i]
+        if ln.startswith("#"):
+            n = len(ln) - len(ln.lstrip("#"))
+            out.append(f"<h{n}>{inline(ln[n:].strip())}</h{n}>")
+        elif ln.startswith("|"):
+            rows = []
+            while i < len(lines) and lines[i].startswith("|"):
+                rows.append([c.strip() for c in lines[i].strip("|").split("|")])
+                i += 1
+            out.append("<table>")
+            for j, r in enumerate(rows):
+                if j == 1 and all(set(c) <= {"-"} for c in r):
+                    continue
+                tag = "th" if j == 0 else "td"
+                out.append("<tr>" + "".join(f"<{tag}>{inline(c)}</{tag}>" for c in r) + "</tr>")
+            out.append("</table>")
+            continue
+        elif ln.strip():
+            out.append(f"<p>{inline(ln)}</p>")
+        i += 1
+    out.append("</body></html>")
+    return "\n".join(out)

@@ -1,0 +1,396 @@
+"""``lanav study``: train and evaluate every backbone with several seeds, run the paper's analyses, write a report.
+
+The study is a list of steps; each writes its result into ``<out>/study.json`` when it finishes and is
+skipped when that file already holds it, and every training run and every evaluation is itself
+resumable (trainer checkpoints; per-episode JSONL), so an interrupted study continues where it stopped:
+rerun the same command.
+
+Steps (what the paper's Simulation Experiment section needs):
+  train_main   six backbones x seeds with the preset (l = the preset's context length)
+  eval_main    each checkpoint on the three val splits            -> Table 1 (mean ± std over seeds)
+  distance     WSLA vs Transformer per initial-distance bin       -> distance table (pooled over seeds)
+  memory       Transformer with l = 1 vs l = 100, same budget and rollout length -> "memory matters"
+  context      policies trained with several l_train, evaluated at every l_test -> context-scaling figure
+  ablation     WSLA without expansion (E = 1), with uniform weights, with learned weights -> ablation table
+  efficiency   params and FLOPs/action against l (paper dimensions and ours) -> efficiency figure/table
+  trajectories paired WSLA/Transformer maps on the same episodes, and an egocentric GIF
+  transfer     zero-shot on hssd-style homes, then fine-tuning there -> HSSD table
+  report       report.md (+ report.html) with every table and figure, ours beside the paper's
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import sys
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable
+
+from lanav.eval import paper_numbers as paper
+from lanav.eval.evaluate import EvalOptions, evaluate_checkpoint
+from lanav.eval.metrics import VAL_SPLITS, mean_std, paired_delta, seed_row, summarize_bins
+from lanav.eval.runner import default_env_factory
+
+STEPS: tuple[str, ...] = ("train_main", "eval_main", "distance", "memory", "context", "ablation", "efficiency",
+                          "trajectories", "transfer", "report")
+
+
+@dataclass
+class StudyConfig:
+    """What the study runs. Defaults: the ``cpu`` preset, sized for ~2 hours on 2 CPU cores."""
+
+    out: str = "study"
+    preset: str = "cpu"
+    overrides: list[str] = field(default_factory=list)        # key=value for every training run
+    backbones: tuple[str, ...] = paper.BACKBONE_ORDER
+    seeds: tuple[int, ...] = (0, 1)
+    train_steps: int = 40_000             # DAgger env steps per training run
+    ppo_steps: int = 0                    # PPO env steps per run after DAgger (0: DAgger only)
+    eval_episodes: int = 40               # per split (the first N of each split: every policy sees the same ones)
+    eval_num_envs: int = 8
+    eval_max_steps: int | None = None     # None: the preset's episode cap
+    memory_l: tuple[int, int] = (1, 100)  # Transformer windows compared at the same budget and rollout length
+    context_backbones: tuple[str, ...] = ("transformer", "wsla")
+    context_l_train: tuple[int, ...] = (16, 64)     # in addition to the preset's l (the main runs)
+    context_l_test: tuple[int, ...] = (8, 16, 32, 64, 128, 256, 500)
+    context_episodes: int = 20            # per split, for each (policy, l_test)
+    ablation_expand: int = 4              # E of the expanded variants (the paper: 4)
+    transfer_finetune_steps: int = 20_000
+    transfer_episodes: int = 40
+    trajectories: int = 4                 # paired maps
+    video: bool = True
+    steps: tuple[str, ...] = STEPS        # which steps to run
+    progress: bool = True
+    html: bool = True
+
+    def __post_init__(self) -> None:
+        bad = [s for s in self.steps if s not in STEPS]
+        if bad:
+            raise ValueError(f"unknown study step(s) {bad}; steps: {', '.join(STEPS)}")
+        if not self.seeds:
+            raise ValueError("the study needs at least one seed")
+        from lanav.backbones import BACKBONES
+
+        badb = [b for b in self.backbones if b not in BACKBONES]
+        if badb:
+            raise ValueError(f"unknown backbone(s) {badb}; known: {', '.join(BACKBONES)}")
+
+
+def smoke_config(out: str) -> StudyConfig:
+    """Tiny budgets for the test suite: every step runs, nothing learns."""
+    return StudyConfig(out=out, preset="tiny", seeds=(0,), train_steps=32, ppo_steps=0, eval_episodes=2,
+                       eval_num_envs=2, eval_max_steps=20, memory_l=(1, 4), context_backbones=("transformer", "wsla"),
+                       context_l_train=(4,), context_l_test=(2, 8), context_episodes=1, ablation_expand=2,
+                       transfer_finetune_steps=16, transfer_episodes=2, trajectories=1, video=True, html=True,
+                       progress=False)
+
+
+class Study:
+    """Runs the steps of a StudyConfig; hooks (make_train_env, env_factory, datasets) are for tests."""
+
+    def __init__(self, cfg: StudyConfig, make_train_env: Callable | None = None,
+                 env_factory: Callable = default_env_factory, datasets: dict | None = None,
+                 hssd_datasets: dict | None = None, log=None):
+        self.cfg = cfg
+        self.out = Path(cfg.out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.state_file = self.out / "study.json"
+        self.state: dict[str, Any] = json.loads(self.state_file.read_text()) if self.state_file.exists() else {}
+        self.make_train_env = make_train_env
+        self.env_factory = env_factory
+        self.datasets = datasets
+        self.hssd_datasets = hssd_datasets
+        self.t0 = time.perf_counter()
+        self.log = log or (lambda msg: print(f"[study {time.perf_counter() - self.t0:7.0f}s] {msg}", file=sys.stderr, flush=True))
+
+    # ------------------------------------------------------------------ bookkeeping
+    def _save(self) -> None:
+        tmp = self.state_file.with_suffix(".tmp")
+        tmp.write_text(json.dumps(self.state, indent=1, default=str))
+        tmp.replace(self.state_file)
+
+    def run(self) -> Path:
+        self.state.setdefault("config", json.loads(json.dumps(asdict(self.cfg), default=str)))
+        for step in STEPS:
+            if step not in self.cfg.steps:
+                continue
+            if step in self.state.get("done", {}) and step != "report":
+                self.log(f"{step}: done before, skipped")
+                continue
+            self.log(f"{step}: start")
+            t = time.perf_counter()
+            result = getattr(self, f"step_{step}")()
+            self.state.setdefault("results", {})[step] = result
+            self.state.setdefault("done", {})[step] = round(time.perf_counter() - t, 1)
+            self._save()
+            self.log(f"{step}: done in {time.perf_counter() - t:.0f}s")
+        return self.out / "report" / "report.md"
+
+    # ------------------------------------------------------------------ training
+    def base_config(self) -> Any:
+        from lanav.config import load_config
+
+        return load_config(self.cfg.preset, self.cfg.overrides)
+
+    def run_config(self, backbone: str, seed: int, context_length: int | None = None,
+                   backbone_options: dict | None = None, rollout_length: int | None = None) -> Any:
+        cfg = self.base_config()
+        cfg.model.backbone = backbone
+        if context_length is not None:
+            cfg.model.context_length = int(context_length)
+        if backbone_options:
+            cfg.model.backbone_options = {**cfg.model.backbone_options, **backbone_options}
+        if rollout_length is not None:
+            cfg.rollout.length = int(rollout_length)
+        cfg.seed = int(seed)
+        cfg.dagger.total_steps = int(self.cfg.train_steps)
+        cfg.ppo.total_steps = int(self.cfg.ppo_steps)
+        cfg.stages = ["dagger"] + (["ppo"] if self.cfg.ppo_steps > 0 else [])
+        cfg.eval.interval_steps = 0      # the study evaluates afterwards, on fixed episodes
+        cfg.logging.tensorboard = False
+        cfg.logging.progress = self.cfg.progress
+        return cfg
+
+    def train(self, name: str, cfg: Any) -> str:
+        """Train (or resume, or skip when finished) the run ``name``; returns its checkpoint root."""
+        from lanav.train.trainer import Trainer
+
+        d = self.out / "runs" / name
+        root = d / "checkpoints"
+        done = d / "train_done.json"
+        if done.exists():
+            return str(root)
+        cfg.out_dir = str(d)
+        self.log(f"train {name}: {cfg.model.backbone} l={cfg.model.context_length} seed={cfg.seed} "
+                 f"dagger {cfg.dagger.total_steps} + ppo {cfg.ppo.total_steps} steps")
+        kw = {"make_env": self.make_train_env} if self.make_train_env is not None else {}
+        t = time.perf_counter()
+        trainer = Trainer(cfg, out_dir=d, **kw)
+        try:
+            trainer.run(resume=(root / "latest.json").exists())
+        finally:
+            trainer.close()
+        done.write_text(json.dumps({"seconds": time.perf_counter() - t}))
+        return str(root)
+
+    def main_l(self) -> int:
+        return int(self.base_config().model.context_length)
+
+    def step_train_main(self) -> dict:
+        runs = {}
+        for bb in self.cfg.backbones:
+            for s in self.cfg.seeds:
+                name = f"{bb}_l{self.main_l()}_s{s}"
+                runs[name] = {"backbone": bb, "seed": s, "l": self.main_l(),
+                              "checkpoint": self.train(name, self.run_config(bb, s))}
+        return runs
+
+    # ------------------------------------------------------------------ evaluation
+    def eval_options(self, episodes: int, splits=VAL_SPLITS, **kw) -> EvalOptions:
+        return EvalOptions(splits=tuple(splits), num_episodes=episodes, num_envs=self.cfg.eval_num_envs,
+                           max_steps=self.cfg.eval_max_steps, progress=self.cfg.progress, **kw)
+
+    def evaluate(self, ck: str, opts: EvalOptions, label: str, hssd: bool = False):
+        """evaluate_checkpoint, memoised for this process (the files make it resumable across processes)."""
+        key = (str(ck), label, opts.tag(), tuple(opts.splits), opts.num_episodes, hssd)
+        cache = self.__dict__.setdefault("_eval_cache", {})
+        if key not in cache:
+            cache[key] = evaluate_checkpoint(ck, opts, self.out / "eval", label=label, env_factory=self.env_factory,
+                                             datasets=self.hssd_datasets if hssd else self.datasets)
+        return cache[key]
+
+    def main_runs(self) -> dict:
+        return self.state["results"]["train_main"]
+
+    def step_eval_main(self) -> dict:
+        opts = self.eval_options(self.cfg.eval_episodes)
+        per = {}
+        for name, run in self.main_runs().items():
+            r = self.evaluate(run["checkpoint"], opts, name)
+            per[name] = r.to_json()
+        rows = []
+        for bb in self.cfg.backbones:
+            names = [n for n, run in self.main_runs().items() if run["backbone"] == bb]
+            rows.append(seed_row([(bb, self._summaries(n, opts)) for n in names]).to_json())
+        return {"per_checkpoint": per, "table1": rows, "options": asdict(opts)}
+
+    def _summaries(self, name: str, opts: EvalOptions, hssd: bool = False):
+        run = self._run_by_name(name)
+        return self.evaluate(run["checkpoint"], opts, name, hssd).summaries
+
+    def _records(self, name: str, opts: EvalOptions):
+        run = self._run_by_name(name)
+        r = self.evaluate(run["checkpoint"], opts, name)
+        return [x for sp in r.records for x in r.records[sp]]
+
+    def _run_by_name(self, name: str) -> dict:
+        for key in ("train_main", "memory", "context", "ablation"):
+            runs = self.state.get("results", {}).get(key, {})
+            runs = runs.get("runs", runs) if isinstance(runs, dict) else {}
+            if name in runs:
+                return runs[name]
+        if name in getattr(self, "_pending", {}):
+            return self._pending[name]
+        raise KeyError(f"no training run named {name!r}")
+
+    def step_distance(self) -> dict:
+        opts = self.eval_options(self.cfg.eval_episodes)
+        groups = {}
+        for bb in ("wsla", "transformer"):
+            names = [n for n, run in self.main_runs().items() if run["backbone"] == bb]
+            if not names:
+                return {"skipped": f"no {bb} runs in the study"}
+            recs = [x for n in names for x in self._records(n, opts)]
+            groups[bb] = summarize_bins(recs)
+        return {"bins": {bb: {k: v.to_json() for k, v in g.items()} for bb, g in groups.items()},
+                "delta": paired_delta(groups["wsla"], groups["transformer"])}
+
+    def step_memory(self) -> dict:
+        s = self.cfg.seeds[0]
+        rl = int(self.base_config().rollout_length)
+        out, runs = {}, {}
+        self._pending = {}
+        for l in self.cfg.memory_l:
+            name = f"transformer_l{l}_T{rl}_s{s}"
+            ck = self.train(name, self.run_config("transformer", s, context_length=l, rollout_length=rl))
+            runs[name] = self._pending[name] = {"backbone": "transformer", "seed": s, "l": l, "checkpoint": ck}
+            r = self.evaluate(ck, self.eval_options(self.cfg.eval_episodes), name)
+            out[str(l)] = {"name": name, "splits": {k: v.to_json() for k, v in r.summaries.items()},
+                           "avg_sr": r.avg[0], "avg_spl": r.avg[1]}
+        # WSLA trained with the preset's l, evaluated with its memory cut to 1 token (l_test = 1)
+        wsla = [n for n, run in self.main_runs().items() if run["backbone"] == "wsla" and run["seed"] == s]
+        if wsla:
+            ck = self.main_runs()[wsla[0]]["checkpoint"]
+            r1 = self.evaluate(ck, self.eval_options(self.cfg.eval_episodes, context_length=1), wsla[0])
+            rf = self.evaluate(ck, self.eval_options(self.cfg.eval_episodes), wsla[0])
+            out["wsla_l_test"] = {"1": {"avg_sr": r1.avg[0], "avg_spl": r1.avg[1]},
+                                  "full": {"avg_sr": rf.avg[0], "avg_spl": rf.avg[1]}}
+        return {"runs": runs, "results": out, "rollout_length": rl}
+
+    def step_context(self) -> dict:
+        from lanav.eval.context_scaling import context_sweep, context_table, plot_context_scaling
+
+        s = self.cfg.seeds[0]
+        main = self.main_l()
+        runs, cks = {}, {}
+        self._pending = {}
+        for bb in self.cfg.context_backbones:
+            cks[bb] = {}
+            for l in sorted(set(self.cfg.context_l_train) | {main}):
+                if l == main:
+                    names = [n for n, run in self.main_runs().items() if run["backbone"] == bb and run["seed"] == s]
+                    if not names:
+                        continue
+                    ck = self.main_runs()[names[0]]["checkpoint"]
+                else:
+                    name = f"{bb}_l{l}_s{s}"
+                    ck = self.train(name, self.run_config(bb, s, context_length=l))
+                    runs[name] = self._pending[name] = {"backbone": bb, "seed": s, "l": l, "checkpoint": ck}
+                cks[bb][l] = [ck]
+        curves = context_sweep(cks, self.cfg.context_l_test, self.eval_options(self.cfg.context_episodes),
+                               self.out / "eval", env_factory=self.env_factory, datasets=self.datasets)
+        plot_context_scaling(curves, self.out / "report" / "context_scaling.png")
+        return {"runs": runs, "curves": {bb: {str(k): {str(a): b for a, b in v.items()} for k, v in c.items()}
+                                         for bb, c in curves.items()},
+                "table": context_table(curves)}
+
+    def step_ablation(self) -> dict:
+        E = self.cfg.ablation_expand
+        variants = {"none": {"expand": 1}, "uniform": {"expand": E, "weighting": "uniform"}}
+        opts = self.eval_options(self.cfg.eval_episodes)
+        runs, avg = {}, {}
+        self._pending = {}
+        for v, o in variants.items():
+            srs = []
+            for s in self.cfg.seeds:
+                name = f"wsla-{v}_l{self.main_l()}_s{s}"
+                ck = self.train(name, self.run_config("wsla", s, backbone_options=o))
+                runs[name] = self._pending[name] = {"backbone": "wsla", "seed": s, "options": o, "checkpoint": ck}
+                srs.append(self.evaluate(ck, opts, name).avg[0])
+            avg[v] = mean_std(srs).to_json()
+        learned = [n for n, run in self.main_runs().items() if run["backbone"] == "wsla"]
+        base_cfg = self.base_config()
+        if base_cfg.model.backbone_options.get("expand", E) != E and learned:
+            self.log(f"ablation: the main WSLA runs use expand={base_cfg.model.backbone_options.get('expand')}, not {E}")
+        avg["learned"] = mean_std([self.evaluate(self.main_runs()[n]["checkpoint"], opts, n).avg[0] for n in learned]).to_json() \
+            if learned else None
+        return {"runs": runs, "avg_sr": avg}
+
+    def step_efficiency(self) -> dict:
+        from lanav.eval.efficiency import cost_sweep, efficiency_table, plot_efficiency
+
+        rep = self.out / "report"
+        paper_rows = cost_sweep(self.cfg.backbones)
+        plot_efficiency(paper_rows, rep / "efficiency.png")
+        b = self.base_config()
+        ours_rows = cost_sweep(self.cfg.backbones, d_model=b.model.d_model, n_layers=b.model.n_layers)
+        plot_efficiency(ours_rows, rep / "efficiency_ours.png", with_paper=False)
+        return {"paper_dims": [asdict(r) for r in paper_rows], "table_paper_dims": efficiency_table(paper_rows),
+                "ours_dims": {"d_model": b.model.d_model, "n_layers": b.model.n_layers},
+                "table_ours_dims": efficiency_table(ours_rows, with_paper=False)}
+
+    def _pair(self) -> tuple[str, str] | None:
+        s = self.cfg.seeds[0]
+        pick = {}
+        for bb in ("transformer", "wsla"):
+            names = [n for n, run in self.main_runs().items() if run["backbone"] == bb and run["seed"] == s]
+            if not names:
+                return None
+            pick[bb] = names[0]
+        return pick["transformer"], pick["wsla"]
+
+    def step_trajectories(self) -> dict:
+        from lanav.eval.context import PolicyActor
+        from lanav.eval.evaluate import open_split
+        from lanav.eval.loading import eval_sim_config, load_policy
+        from lanav.eval.trajectories import pick_episodes, run_paired
+        from lanav.eval.video import episode_video
+
+        pair = self._pair()
+        if pair is None:
+            return {"skipped": "needs a transformer and a wsla run"}
+        split = "val_seen"
+        ds = (self.datasets or {}).get(split) or open_split(split, None, "default")
+        if not hasattr(ds, "home"):
+            return {"skipped": "the dataset has no homes to draw"}
+        opts = self.eval_options(self.cfg.eval_episodes, splits=(split,))
+        ra = self.evaluate(self.main_runs()[pair[0]]["checkpoint"], opts, pair[0]).records[split]
+        rb = self.evaluate(self.main_runs()[pair[1]]["checkpoint"], opts, pair[1]).records[split]
+        keys = pick_episodes(ra, rb, self.cfg.trajectories)
+        la, lb = (load_policy(self.main_runs()[n]["checkpoint"]) for n in pair)
+        sim = eval_sim_config(la.config, max_steps=self.cfg.eval_max_steps)
+        rep = self.out / "report"
+        files = run_paired(PolicyActor(la.policy), PolicyActor(lb.policy), ds, split, keys, sim, rep / "trajectories",
+                           env_factory=self.env_factory)
+        out = {"maps": [str(f.relative_to(rep)) for f in files], "episodes": keys}
+        if self.cfg.video and keys:
+            g = episode_video(PolicyActor(lb.policy), ds, split, keys[0], sim, rep / "trajectories" / "wsla_episode.gif",
+                              env_factory=self.env_factory)
+            out["video"] = str(g.relative_to(rep))
+        return out
+
+    def step_transfer(self) -> dict:
+        from lanav.eval.transfer import finetune
+
+        pair = self._pair()
+        if pair is None:
+            return {"skipped": "needs a transformer and a wsla run"}
+        opts = self.eval_options(self.cfg.transfer_episodes, splits=("val_seen",), style="hssd")
+        out: dict[str, dict] = {"zero_shot": {}, "finetune": {}}
+        for bb, name in zip(("transformer", "wsla"), pair):
+            ck = self.main_runs()[name]["checkpoint"]
+            out["zero_shot"][bb] = self.evaluate(ck, opts, name, hssd=True).summaries["val_seen"].to_json()
+            ft_dir = self.out / "runs" / f"{name}_hssd-ft"
+            self.log(f"transfer: fine-tune {name} on hssd homes for {self.cfg.transfer_finetune_steps} steps")
+            root = finetune(ck, ft_dir, self.cfg.transfer_finetune_steps, make_env=self.make_train_env)
+            out["finetune"][bb] = self.evaluate(str(root), opts, f"{name}_hssd-ft", hssd=True).summaries["val_seen"].to_json()
+        return out
+
+    def step_report(self) -> dict:
+        from lanav.eval.report import write_report
+
+        path = write_report(self.state, self.out / "report", html=self.cfg.html,
+                            elapsed=sum(v for k, v in self.state.get("done", {}).items() if k != "report"))
+        return {"path": str(path)}

@@ -1,0 +1,94 @@
+"""The study end to end at tiny budgets: every step runs, writes its state, resumes, and the report has every section.
+
+The fast version trains on the trainer's fake corridor env and evaluates on the eval fake env (seconds);
+the slow one runs ``lanav study --smoke`` on the embedded benchmark.
+"""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from lanav.eval.fake_env import FakeDataset, FakeVectorEnv
+from lanav.eval.study import STEPS, Study, StudyConfig, smoke_config
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def train_env(cfg, num_envs, seed):
+    from lanav.train.fake_env import CorridorVectorEnv
+
+    return CorridorVectorEnv(num_envs, length=5, max_steps=8, size=16, seed=seed)
+
+
+def eval_env(ds, n, cfg, seed):
+    return FakeVectorEnv(ds, n, cfg, seed)
+
+
+def fake_data(seed):
+    return {sp: FakeDataset.make(sp, 3, seed=seed + i, max_target=6) for i, sp in enumerate(("val_seen", "val_seen_synonyms", "val_unseen"))}
+
+
+def test_study_smoke_on_fakes(tmp_path):
+    from dataclasses import replace
+
+    cfg = replace(smoke_config(str(tmp_path / "s")), backbones=("gru", "transformer", "wsla"), trajectories=0)
+    logs = []
+    st = Study(cfg, make_train_env=train_env, env_factory=eval_env, datasets=fake_data(0), hssd_datasets=fake_data(10),
+               log=logs.append)
+    report = st.run()
+    state = json.loads((tmp_path / "s" / "study.json").read_text())
+    assert set(state["done"]) == set(STEPS)
+    res = state["results"]
+    assert [r["backbone"] for r in res["eval_main"]["table1"]] == ["gru", "transformer", "wsla"]
+    assert set(res["distance"]["delta"]) == {"0-8m", "8-15m", "15m+"}
+    assert set(res["memory"]["results"]) >= {"1", "4", "wsla_l_test"}
+    assert set(res["context"]["curves"]) == {"transformer", "wsla"}
+    assert set(res["context"]["curves"]["wsla"]) == {"4", "8"}            # l_train: extra 4 and the preset's 8
+    assert set(res["ablation"]["avg_sr"]) == {"none", "uniform", "learned"}
+    assert set(res["transfer"]) == {"zero_shot", "finetune"}
+    text = report.read_text()
+    for title in ("Table 1", "Distance-stratified", "Memory matters", "Context length", "WSLA ablation", "Efficiency",
+                  "Transfer", "paper"):
+        assert title in text, title
+    rep = tmp_path / "s" / "report"
+    for png in ("context_scaling.png", "efficiency.png", "efficiency_ours.png"):
+        assert (rep / png).stat().st_size > 1000
+    assert (rep / "report.html").exists()
+    # a second run skips every finished step and trains nothing again
+    logs.clear()
+    FakeVectorEnv.started.clear()
+    Study(cfg, make_train_env=train_env, env_factory=eval_env, datasets=fake_data(0), hssd_datasets=fake_data(10),
+          log=logs.append).run()
+    assert sum("skipped" in m for m in logs) == len(STEPS) - 1
+    assert FakeVectorEnv.started == []
+
+
+def test_study_config_errors():
+    with pytest.raises(ValueError, match="unknown study step"):
+        StudyConfig(steps=("train_main", "bogus"))
+    with pytest.raises(ValueError, match="unknown backbone"):
+        StudyConfig(backbones=("gru", "lstm"))
+    with pytest.raises(ValueError, match="seed"):
+        StudyConfig(seeds=())
+
+
+@pytest.mark.slow
+def test_lanav_study_smoke_real_benchmark(tmp_path):
+    out = tmp_path / "study"
+    r = subprocess.run([sys.executable, "-m", "lanav", "study", "--smoke", "--out", str(out)], capture_output=True,
+                       text=True, timeout=1800)
+    assert r.returncode == 0, r.stderr[-3000:]
+    text = (out / "report" / "report.md").read_text()
+    assert "Table 1" in text and "Paired trajectories" in text
+    assert list((out / "report" / "trajectories").glob("*.png"))
+    assert list((out / "report" / "trajectories").glob("*.gif"))
