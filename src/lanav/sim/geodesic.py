@@ -352,9 +352,11 @@ def _sample(nav, cells, object_index, field, targets, cell, x, z, exact_radius):
 
 
 @nb.njit(cache=True)
-def _waypoint(nav, field, targets, cell, x, z, lookahead):
+def _waypoint(nav, cells, object_index, field, targets, cell, x, z, lookahead, moves, lengths, ptr, check):
+    """(x, z, ok): see next_waypoint. Walks the shortest-path chain of the move graph down the
+    field from the cell nearest p, and returns the farthest chain cell within ``lookahead`` that p
+    sees over navigable cells (string pulling), so followers cut the grid's zigzags."""
     nz, nx = nav.shape
-    # a target in sight within the lookahead: go straight to it
     bt = -1
     bd = np.inf
     for k in range(targets.shape[0]):
@@ -364,26 +366,76 @@ def _waypoint(nav, field, targets, cell, x, z, lookahead):
             bt = k
     if bt >= 0:
         return targets[bt, 0], targets[bt, 1], True
-    r = int(math.ceil(lookahead / cell))
+    # entry cell: the best navigable cell in the 5x5 block reachable by a short hop
     i0 = int(math.floor(z / cell))
     j0 = int(math.floor(x / cell))
-    best = np.inf
-    bx = x
-    bz = z
-    for i in range(max(0, i0 - r), min(nz, i0 + r + 1)):
-        for j in range(max(0, j0 - r), min(nx, j0 + r + 1)):
-            f = field[i, j]
-            if not nav[i, j] or not f < best:
+    ci = -1
+    cj = -1
+    # (a straight navigable hop if there is one; else, from a non-navigable cell that the
+    # agent's disc still fits in, a hop that only avoids solids)
+    for strict in (True, False):
+        best = np.inf
+        for i in range(max(0, i0 - 2), min(nz, i0 + 3)):
+            for j in range(max(0, j0 - 2), min(nx, j0 + 3)):
+                f = field[i, j]
+                if not nav[i, j] or not f < np.inf:
+                    continue
+                cx = (j + 0.5) * cell
+                cz = (i + 0.5) * cell
+                d = f + math.sqrt((cx - x) ** 2 + (cz - z) ** 2)
+                if d < best:
+                    if strict:
+                        ok = _segment_clear(nav, x, z, cx, cz, cell, True)
+                    else:
+                        ok = _free_mask_segment(cells, object_index, -1, x, z, cx, cz, cell)
+                    if ok:
+                        best = d
+                        ci = i
+                        cj = j
+        if ci >= 0:
+            break
+    if ci < 0:
+        return x, z, False
+    rx = (cj + 0.5) * cell
+    rz = (ci + 0.5) * cell
+    M = moves.shape[0]
+    for _ in range(int(4 * lookahead / cell) + 4):
+        # next chain cell: the valid move minimising field[v] + step length (the Dijkstra parent)
+        bi = -1
+        bj = -1
+        bv = np.inf
+        for m in range(M):
+            ni = ci + moves[m, 0]
+            nj = cj + moves[m, 1]
+            if ni < 0 or nj < 0 or ni >= nz or nj >= nx or not nav[ni, nj]:
                 continue
-            cx = (j + 0.5) * cell
-            cz = (i + 0.5) * cell
-            if (cx - x) ** 2 + (cz - z) ** 2 > lookahead * lookahead:
+            v = field[ni, nj] + lengths[m] * cell
+            if v >= bv:
                 continue
-            if _segment_clear(nav, x, z, cx, cz, cell, True):
-                best = f
-                bx = cx
-                bz = cz
-    return bx, bz, best < np.inf
+            ok = True
+            for c in range(ptr[m], ptr[m + 1]):
+                a = ci + check[c, 0]
+                b = cj + check[c, 1]
+                if a < 0 or b < 0 or a >= nz or b >= nx or not nav[a, b]:
+                    ok = False
+                    break
+            if ok and field[ni, nj] < field[ci, cj]:
+                bv = v
+                bi = ni
+                bj = nj
+        if bi < 0:
+            break                       # a seed cell: the target is next
+        cx = (bj + 0.5) * cell
+        cz = (bi + 0.5) * cell
+        if (cx - x) ** 2 + (cz - z) ** 2 > lookahead * lookahead:
+            break
+        if not _segment_clear(nav, x, z, cx, cz, cell, True):
+            break
+        ci = bi
+        cj = bj
+        rx = cx
+        rz = cz
+    return rx, rz, True
 
 
 # ----------------------------------------------------------------------------- public API
@@ -466,14 +518,17 @@ def navigable_segment(home: Home, a_xz, b_xz) -> bool:
 
 def next_waypoint(home: Home, field: np.ndarray, xz, lookahead: float = 1.0) -> tuple[float, float]:
     """A point down the field from (x, z) for a path follower: the nearest target if one is in
-    navigable line of sight within ``lookahead`` metres, else the centre of the navigable cell with
-    the lowest field value within ``lookahead`` that is reachable in a straight navigable line.
-    Returns (x, z) unchanged when nothing around is reachable (e.g. the field is inf here)."""
+    navigable line of sight within ``lookahead`` metres, else the farthest cell centre within
+    ``lookahead`` along the field's shortest-path chain that is reachable in a straight navigable
+    line (string pulling). Returns (x, z) unchanged when nothing around is reachable (e.g. the
+    field is inf here)."""
     p = np.asarray(xz, dtype=np.float64).reshape(-1)
     if field.shape != home.shape:
         raise ValueError(f"field shape {field.shape} does not match home {home.home_id!r} grid {home.shape}")
     targets = getattr(field, "targets", np.zeros((0, 2)))
-    x, z, _ = _waypoint(np.ascontiguousarray(home.navigable, dtype=np.bool_), np.asarray(field, dtype=np.float32),
+    moves, lengths, ptr, check = neighbourhood(NEIGHBOURHOOD)
+    x, z, _ = _waypoint(np.ascontiguousarray(home.navigable, dtype=np.bool_), np.ascontiguousarray(home.cells),
+                        np.ascontiguousarray(home.object_index), np.asarray(field, dtype=np.float32),
                         np.asarray(targets, np.float64), float(home.cell_size), float(p[0]), float(p[1]),
-                        float(lookahead))
+                        float(lookahead), moves, lengths, ptr, check)
     return float(x), float(z)

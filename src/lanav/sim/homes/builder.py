@@ -29,6 +29,9 @@ from lanav.sim.homes.raster import label_components, navigable_mask
 from lanav.sim.types import FLOOR, FURNITURE, OBJECT, OUTSIDE, WALL, Home, ObjectInstance, Room
 
 
+MIN_VIEW_CELLS = 6   # navigable cells within 1 m a goal object must keep (somewhere to view it from)
+
+
 # ----------------------------------------------------------------------------- descriptions
 @dataclass(frozen=True)
 class FurnitureKind:
@@ -162,7 +165,8 @@ class Canvas:
         self.material = np.zeros(shape, np.int16)
         self.object_index = np.full(shape, -1, np.int32)
         self.room_map = np.full(shape, -1, np.int16)
-        self.keepout = np.zeros(shape, bool)
+        self.keepout = np.zeros(shape, bool)          # door zones: nothing is placed here
+        self.view_keepout = np.zeros(shape, bool)     # rings around goal objects: no furniture
         self._mats: list[tuple[tuple[float, float, float], tuple[float, float, float], int]] = []
         self._mat_ids: dict[tuple, int] = {}
         self.rects: list[tuple[int, int, int, int]] = []      # (i0, j0, i1, j1) wall centre lines
@@ -177,6 +181,7 @@ class Canvas:
         self.doors: list[_Door] = []
         self.anchors: list[list[tuple[int, int]]] = [[] for _ in self.rects]
         self.objects: list[ObjectInstance] = []
+        self.view_rects: list[list[tuple[int, int, int, int]]] = [[] for _ in self.rects]
         self.nav: np.ndarray | None = None
         self.info: dict = {"furniture_placed": 0, "furniture_failed": 0}
         self._paint_rooms()
@@ -320,15 +325,21 @@ class Canvas:
         self.nav = navigable_mask(self.cells, self.r, self.c)
         return self.nav
 
-    def try_place(self, room: int, i0: int, j0: int, i1: int, j1: int, *, need_view: bool = False) -> bool:
-        """Whether a solid box on cells [i0, i1) x [j0, j1) of ``room`` keeps the room's navigable
-        area connected to all its doors (and, need_view, leaves floor to view the box from).
-        Commits the navigable-area change when it does; the caller then paints the cells."""
+    def try_place(self, room: int, i0: int, j0: int, i1: int, j1: int, *, goal: bool = False) -> bool:
+        """Whether a solid box on cells [i0, i1) x [j0, j1) of ``room`` may go there: on free floor
+        of the room, off the door zones (and, for furniture, off the clear rings around goal
+        objects), keeping the room's navigable area one piece that reaches all its doors, and
+        leaving every goal object of the room (and the box itself if ``goal``) at least
+        ``MIN_VIEW_CELLS`` navigable cells within 1 m to be viewed from. Commits the navigable-area
+        change when accepted (the caller then paints the cells and, for a goal, calls
+        ``add_view_rect``)."""
         assert self.nav is not None
         if i0 < 0 or j0 < 0 or i1 > self.nz or j1 > self.nx or i1 <= i0 or j1 <= j0:
             return False
         if not (np.all(self.room_map[i0:i1, j0:j1] == room) and np.all(self.cells[i0:i1, j0:j1] == FLOOR)
                 and not np.any(self.keepout[i0:i1, j0:j1])):
+            return False
+        if not goal and np.any(self.view_keepout[i0:i1, j0:j1]):
             return False
         ri0, rj0, ri1, rj1 = self.rects[room]
         g = self.t + 2 + int(math.ceil(max(self.r, 1.0) / self.c))   # the block and view reach
@@ -341,12 +352,20 @@ class Canvas:
         seeds = np.array([(a - lo_i, b - lo_j) for a, b in self.anchors[room]], np.int64).reshape(-1, 2)
         if not _room_ok(nav_win, region, seeds):
             return False
-        if need_view:
-            view = _rect_block(i0, j0, i1, j1, lo_i, lo_j, h, w, 1.0, self.c) & nav_win & region
-            if int(view.sum()) < 6:
+        usable = nav_win & region
+        for rect in self.view_rects[room] + ([(i0, j0, i1, j1)] if goal else []):
+            view = _rect_block(*rect, lo_i, lo_j, h, w, 1.0, self.c) & usable
+            if int(view.sum()) < MIN_VIEW_CELLS:
                 return False
         self.nav[lo_i:hi_i, lo_j:hi_j] = nav_win
         return True
+
+    def add_view_rect(self, room: int, rect: tuple[int, int, int, int], ring: float = 0.6) -> None:
+        """Register a placed goal object: its view is protected and furniture keeps ``ring`` m off."""
+        self.view_rects[room].append(rect)
+        g = int(round(ring / self.c))
+        i0, j0, i1, j1 = rect
+        self.view_keepout[max(0, i0 - g):i1 + g, max(0, j0 - g):j1 + g] = True
 
     def paint_box(self, i0, j0, i1, j1, kind, height, bottom, mat, obj=-1) -> None:
         self.cells[i0:i1, j0:j1] = kind

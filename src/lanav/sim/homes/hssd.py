@@ -59,7 +59,7 @@ PARAMS = StyleParams(
     colour_jitter=0.02,
 )
 
-_MIN_SIDE = 3.2
+_MIN_SIDE = 3.5
 
 
 def _split(rng, rect, target_area, out, tree):
@@ -99,7 +99,7 @@ def layout(rng: np.random.Generator, min_shared: float = 1.6) -> Layout:
     needs (door plus wall stubs; the caller derives it from the wall thickness and agent radius)."""
     W = float(rng.uniform(17.0, 27.0))
     D = float(rng.uniform(12.0, 19.0))
-    target = float(rng.uniform(24.0, 40.0))
+    target = float(rng.uniform(40.0, 64.0))
     rects: list[tuple[float, float, float, float]] = []
     hallway = rng.random() < 0.5
     hall_idx = -1
