@@ -1,0 +1,339 @@
+"""Expert policies for the embedded OVON benchmark: a shortest-path oracle and OVON's frontier teacher.
+
+Both map an :class:`~lanav.sim.agent.AgentState` to one of habitat's discrete actions and are
+cheap enough to query at every step of every env.
+
+``OracleExpert`` follows the geodesic distance field to the nearest view point of any goal
+instance: turn towards the next waypoint (``lanav.sim.geodesic.next_waypoint``) while the heading
+error exceeds 15 degrees (half a turn, so one turn always brings it within tolerance), else move
+forward; stop once the distance to the nearest view point is under ``stop_distance`` (a margin
+below the success distance). After a forward move that did not advance (a collision), it picks its
+next moves by simulating one forward step at each of the 12 reachable headings
+(``lanav.sim.agent.step_agent``) and taking the lowest field value reached (plus a small cost per
+turn), until a forward move succeeds again.
+
+``FrontierTeacher`` is HM3D-OVON's teacher: a privileged top-down occupancy map with fog of war,
+revealed at every call by a 42-degree, 3 m visibility cone (rays stop at the first solid cell).
+Frontiers are known navigable cells next to unknown cells. While the goal is farther than 3.5 m
+(geodesic, privileged), it walks to the nearest frontier by geodesic distance over the *known*
+navigable cells, preferring frontiers at least 1.5 m away (nearer ones get revealed on the way;
+chasing them makes the agent dither), and replans only when it reached that frontier or stopped
+getting closer;
+once the goal's nearest view point is within 3.5 m it beelines along the true shortest path; within
+``stop_distance`` it turns to that view point's heading and stops. It never looks up or down. If
+the home is fully explored before the goal is near, it beelines as well.
+
+Both are stateful per episode (build a new one at each reset) and expect one ``act`` per step:
+they detect collisions from a forward move that left the agent in place.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass, replace
+
+import numba as nb
+import numpy as np
+
+from lanav.sim.agent import AgentState, step_agent
+from lanav.sim.episodes import goal_targets, quaternion_yaw
+from lanav.sim.geodesic import distance_field, next_waypoint, sample_field
+from lanav.sim.types import FLOOR, MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT, Episode, Home, SimConfig
+
+
+@dataclass(frozen=True)
+class ExpertConfig:
+    heading_tolerance: float = 15.0      # degrees: turn while the error to the waypoint exceeds this
+    stop_margin: float = 0.05            # stop when the distance is under success_distance - margin
+    lookahead: float = 1.0               # metres, for next_waypoint
+    # teacher (OVON's values)
+    fov: float = 42.0                    # degrees of the fog-of-war reveal cone
+    visibility: float = 3.0              # metres
+    beeline_distance: float = 3.5        # geodesic metres to a goal view point that ends exploring
+    near_reveal: float = 0.5             # metres revealed all around the agent (its own footprint)
+    min_frontier_distance: float = 1.5   # prefer frontiers at least this far (geodesic): nearer ones get
+                                         # revealed by walking, and chasing them makes the agent dither
+
+
+def _wrap(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+# ----------------------------------------------------------------------------- goal fields
+_FIELD_CACHE: "OrderedDict[tuple, np.ndarray]" = OrderedDict()
+_FIELD_CACHE_SIZE = 256
+
+
+def goal_field(home: Home, episode: Episode):
+    """Distance field to the nearest view point of any goal of ``episode`` (cached per home and goal set)."""
+    targets = goal_targets(episode.goals)
+    if len(targets) == 0:
+        raise ValueError(f"episode {episode.episode_id!r} has no goal view points")
+    key = (id(home), home.home_id, targets.tobytes())
+    f = _FIELD_CACHE.get(key)
+    if f is None:
+        f = distance_field(home, targets)
+        _FIELD_CACHE[key] = f
+        if len(_FIELD_CACHE) > _FIELD_CACHE_SIZE:
+            _FIELD_CACHE.popitem(last=False)
+    else:
+        _FIELD_CACHE.move_to_end(key)
+    return f
+
+
+# ----------------------------------------------------------------------------- field follower
+class _Follower:
+    """Shared mechanics: follow a distance field with turns/forward, detect and escape collisions."""
+
+    def __init__(self, home: Home, config: SimConfig, expert: ExpertConfig):
+        self.home, self.config, self.expert = home, config, expert
+        self.stop_distance = config.success_distance - expert.stop_margin
+        self._last_state: tuple | None = None
+        self._last_action: int | None = None
+        self._stuck = False
+
+    def _memo(self, state: AgentState):
+        # A forward move that left the agent (nearly) in place was a collision. (A repeated query
+        # without a step looks the same; escaping then is harmless.)
+        key = (state.x, state.z, state.heading, state.tilt)
+        if self._last_state is not None and self._last_action == MOVE_FORWARD:
+            moved = math.hypot(state.x - self._last_state[0], state.z - self._last_state[1])
+            self._stuck = moved < 0.5 * self.config.forward_step
+        return key, None
+
+    def _remember(self, key, action: int) -> int:
+        self._last_state, self._last_action = key, action
+        return action
+
+    def _turn_towards(self, heading: float, desired: float, tol_deg: float) -> int | None:
+        err = _wrap(desired - heading)
+        if abs(err) <= math.radians(tol_deg) + 1e-9:
+            return None
+        return TURN_LEFT if err > 0 else TURN_RIGHT  # turn_left adds +turn_angle
+
+    def _follow(self, home: Home, field, state: AgentState) -> int:
+        """One action down ``field`` (never STOP)."""
+        if self._stuck:
+            a = self._escape(home, field, state)
+            if a is not None:
+                return a
+        wx, wz = next_waypoint(home, field, (state.x, state.z), self.expert.lookahead)
+        if math.hypot(wx - state.x, wz - state.z) < self.config.forward_step:
+            # nothing farther is in straight reach (a tight passage): a full step towards the
+            # waypoint would overshoot it, so choose by simulating the moves instead
+            a = self._escape(home, field, state)
+            if a is not None:
+                return a
+            if abs(wx - state.x) < 1e-9 and abs(wz - state.z) < 1e-9:
+                return TURN_LEFT
+        desired = math.atan2(-(wx - state.x), -(wz - state.z))
+        a = self._turn_towards(state.heading, desired, self.expert.heading_tolerance)
+        return MOVE_FORWARD if a is None else a
+
+    def _escape(self, home: Home, field, state: AgentState) -> int | None:
+        """After a collision: the best of 'k turns then forward' over the 12 headings, scored by the
+        simulated field value after the move plus a small cost per turn. (Compared with each other,
+        not with the field here: sample_field may hop around the corner that blocked us.) None if no
+        heading can move at all."""
+        turn = math.radians(self.config.turn_angle)
+        n = max(1, int(round(math.pi / turn)))
+        best, best_k = math.inf, None
+        for k in range(-n + 1, n + 1):
+            s = AgentState(state.x, state.z, _wrap(state.heading + k * turn), state.tilt)
+            s2, _, moved = step_agent(home, s, MOVE_FORWARD, self.config)
+            if moved < 0.5 * self.config.forward_step:
+                continue
+            score = sample_field(home, field, (s2.x, s2.z)) + 0.05 * abs(k)
+            if score < best:
+                best, best_k = score, k
+        if best_k is None:
+            return None
+        if best_k == 0:
+            return MOVE_FORWARD
+        return TURN_LEFT if best_k > 0 else TURN_RIGHT
+
+    def _finish(self, targets: np.ndarray, goals_headings: np.ndarray, state: AgentState) -> int:
+        """At the goal: turn to the nearest view point's heading, then stop."""
+        k = int(np.argmin(np.hypot(targets[:, 0] - state.x, targets[:, 1] - state.z)))
+        a = self._turn_towards(state.heading, float(goals_headings[k]), self.expert.heading_tolerance)
+        return STOP if a is None else a
+
+
+def _vp_headings(episode: Episode) -> np.ndarray:
+    return np.asarray([quaternion_yaw(vp.rotation) for g in episode.goals for vp in g.view_points], np.float64)
+
+
+class OracleExpert(_Follower):
+    """Shortest-path follower to the nearest goal view point, then stop (see the module docstring)."""
+
+    def __init__(self, home: Home, episode: Episode, config: SimConfig = SimConfig(), expert: ExpertConfig = ExpertConfig()):
+        super().__init__(home, config, expert)
+        self.episode = episode
+        self.field = goal_field(home, episode)
+
+    def distance(self, state: AgentState) -> float:
+        return sample_field(self.home, self.field, (state.x, state.z))
+
+    def act(self, state: AgentState) -> int:
+        key, cached = self._memo(state)
+        if cached is not None:
+            return cached
+        if self.distance(state) < self.stop_distance:
+            return self._remember(key, STOP)
+        return self._remember(key, self._follow(self.home, self.field, state))
+
+
+# ----------------------------------------------------------------------------- fog of war
+@nb.njit(cache=True)
+def _reveal(seen, cells, x, z, heading, fov, rng, near, cell):
+    """Mark as seen the cells in the cone (half-angle fov/2, range rng) visible from (x, z); rays
+    stop at (and include) the first solid cell. Cells within ``near`` are revealed all around.
+    Returns the number of newly seen cells."""
+    nz, nx = seen.shape
+    new = 0
+    r = int(math.ceil(near / cell))
+    i0 = int(math.floor(z / cell))
+    j0 = int(math.floor(x / cell))
+    for i in range(max(0, i0 - r), min(nz, i0 + r + 1)):
+        for j in range(max(0, j0 - r), min(nx, j0 + r + 1)):
+            if ((j + 0.5) * cell - x) ** 2 + ((i + 0.5) * cell - z) ** 2 <= near * near and not seen[i, j]:
+                seen[i, j] = True
+                new += 1
+    nrays = int(math.ceil(fov * rng / (0.5 * cell))) + 1
+    step = 0.5 * cell
+    nsteps = int(math.ceil(rng / step))
+    for k in range(nrays):
+        a = heading - fov / 2 + fov * k / (nrays - 1)
+        dx = -math.sin(a)
+        dz = -math.cos(a)
+        for s in range(1, nsteps + 1):
+            px = x + dx * s * step
+            pz = z + dz * s * step
+            if px < 0.0 or pz < 0.0:
+                break
+            i = int(pz / cell)
+            j = int(px / cell)
+            if i >= nz or j >= nx:
+                break
+            if not seen[i, j]:
+                seen[i, j] = True
+                new += 1
+            if cells[i, j] != FLOOR:
+                break
+    return new
+
+
+@nb.njit(cache=True)
+def _frontiers(seen, known_nav):
+    """bool [nz, nx]: known navigable cells with an unseen 4-neighbour."""
+    nz, nx = seen.shape
+    out = np.zeros((nz, nx), np.bool_)
+    for i in range(nz):
+        for j in range(nx):
+            if not known_nav[i, j]:
+                continue
+            if (i > 0 and not seen[i - 1, j]) or (i < nz - 1 and not seen[i + 1, j]) or \
+               (j > 0 and not seen[i, j - 1]) or (j < nx - 1 and not seen[i, j + 1]):
+                out[i, j] = True
+    return out
+
+
+class FrontierTeacher(_Follower):
+    """OVON's teacher: frontier exploration with fog of war, then beeline, turn and stop."""
+
+    def __init__(self, home: Home, episode: Episode, config: SimConfig = SimConfig(), expert: ExpertConfig = ExpertConfig()):
+        super().__init__(home, config, expert)
+        self.episode = episode
+        self.goal = goal_field(home, episode)
+        self.targets = goal_targets(episode.goals)
+        self.headings = _vp_headings(episode)
+        self.seen = np.zeros(home.shape, np.bool_)
+        self.beeline = False
+        self.target: tuple[int, int] | None = None    # frontier cell being walked to
+        self.target_field = None
+        self.blocked = np.zeros(home.shape, np.bool_)  # frontier cells given up on
+        self.replans = 0
+        self._since_progress = 0
+        self._best_to_target = math.inf
+
+    @property
+    def mode(self) -> str:
+        return "beeline" if self.beeline else "explore"
+
+    def _known_home(self) -> Home:
+        return replace(self.home, navigable=self.home.navigable & self.seen)
+
+    def _plan(self, state: AgentState) -> bool:
+        """Pick the nearest reachable frontier (geodesic over the known map). False if none."""
+        known = self._known_home()
+        front = _frontiers(self.seen, known.navigable) & ~self.blocked
+        if not front.any():
+            return False
+        d = distance_field(known, np.array([[state.x, state.z]]))
+        cand = np.where(front, d, np.inf)
+        far = np.where(cand >= self.expert.min_frontier_distance, cand, np.inf)
+        if np.isfinite(far).any():
+            cand = far
+        flat = int(np.argmin(cand))
+        if not np.isfinite(cand.flat[flat]):
+            return False
+        i, j = divmod(flat, self.home.shape[1])
+        self.target = (i, j)
+        self.target_field = distance_field(known, np.array([self.home.to_world(i, j)]))
+        self.replans += 1
+        self._since_progress = 0
+        self._best_to_target = math.inf
+        return True
+
+    def _target_valid(self, state: AgentState) -> bool:
+        """Keep walking to the chosen frontier until reached or no longer approached. (Not until it is
+        merely revealed: with a 42-degree cone, turning towards a frontier reveals it, and replanning
+        then sends the agent to the other edge of its cone, so it would only turn back and forth.)"""
+        if self.target is None:
+            return False
+        i, j = self.target
+        tx, tz = self.home.to_world(i, j)
+        if math.hypot(tx - state.x, tz - state.z) < 0.5:
+            self.blocked[i, j] = True
+            return False
+        d = sample_field(self._known_home(), self.target_field, (state.x, state.z))
+        if d < self._best_to_target - 0.05:
+            self._best_to_target, self._since_progress = d, 0
+        else:
+            self._since_progress += 1
+        if not np.isfinite(d) or self._since_progress > 12:
+            # give up on the whole neighbourhood, not just the cell (its neighbours are as hard to reach)
+            r = int(round(0.5 / self.home.cell_size))
+            self.blocked[max(0, i - r):i + r + 1, max(0, j - r):j + r + 1] = True
+            return False
+        return True
+
+    def act(self, state: AgentState) -> int:
+        key, cached = self._memo(state)
+        if cached is not None:
+            return cached
+        e = self.expert
+        _reveal(self.seen, self.home.cells, state.x, state.z, state.heading, math.radians(e.fov), e.visibility,
+                e.near_reveal, self.home.cell_size)
+        d_goal = sample_field(self.home, self.goal, (state.x, state.z))
+        if d_goal < e.beeline_distance:
+            self.beeline = True
+        if not self.beeline:
+            if not self._target_valid(state) and not self._plan(state):
+                self.beeline = True  # explored everything reachable: go straight to the goal
+        if self.beeline:
+            if d_goal < self.stop_distance:
+                return self._remember(key, self._finish(self.targets, self.headings, state))
+            return self._remember(key, self._follow(self.home, self.goal, state))
+        return self._remember(key, self._follow(self._known_home(), self.target_field, state))
+
+
+EXPERTS = {"oracle": OracleExpert, "teacher": FrontierTeacher}
+
+
+def make_expert(kind: str, home: Home, episode: Episode, config: SimConfig = SimConfig()):
+    """``"oracle"`` or ``"teacher"`` expert for one episode."""
+    if kind not in EXPERTS:
+        raise ValueError(f"unknown expert {kind!r}; expected one of {tuple(EXPERTS)}")
+    return EXPERTS[kind](home, episode, config)
