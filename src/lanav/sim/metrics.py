@@ -1,0 +1,187 @@
+"""OVON episode metrics and rewards, with habitat-lab's definitions (habitat/tasks/nav/nav.py).
+
+* DistanceToGoal ``d``: geodesic distance (metres, over ``Home.navigable``) from the agent to the
+  nearest view point of any goal instance of the episode (``Episode.goals`` already lists the goal
+  category's instances and those of its children). Computed with
+  :func:`lanav.sim.geodesic.distance_field` over all the view points once per (home, goal set) and
+  sampled at the agent's position every step with :func:`lanav.sim.geodesic.sample_field`.
+* Success ``S``: the agent called stop and ``d < success_distance`` (OVON: 0.25 m).
+* SPL = ``S * d0 / max(d0, L)``: ``d0`` is DistanceToGoal at reset (not the episode file's
+  ``geodesic_distance``), ``L`` the summed Euclidean length of the agent's actual moves.
+* SoftSPL = ``max(0, 1 - d / d0) * d0 / max(d0, L)``.
+* Collisions: the number of steps whose move was blocked; NumSteps: actions taken (stop included).
+
+Reward per step (habitat-baselines' ``RLEnv`` form): ``slack + distance_scale * (d_prev - d) +
+success_reward * S + collision_reward * collided``. :class:`RewardConfig` defaults are OVON's RL
+from scratch (slack -1e-3, distance reduction, success 2.5); :meth:`RewardConfig.ovon_finetune`
+gives its RL fine-tuning reward (no shaping, collision -0.003, success 5.0).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+from lanav.sim import geodesic
+from lanav.sim.types import Episode, Home
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Reward terms (see module doc). ``collision_reward`` is added per collision (negative = penalty)."""
+
+    slack_reward: float = -1e-3
+    distance_reward_scale: float = 1.0
+    success_reward: float = 2.5
+    collision_reward: float = 0.0
+
+    @classmethod
+    def rl_from_scratch(cls) -> "RewardConfig":
+        return cls()
+
+    @classmethod
+    def ovon_finetune(cls) -> "RewardConfig":
+        return cls(slack_reward=-1e-3, distance_reward_scale=0.0, success_reward=5.0, collision_reward=-0.003)
+
+
+def spl(success: float, d0: float, path_length: float) -> float:
+    """S * d0 / max(d0, L); 0 for a failed episode. d0 = 0 (started at the goal) counts as 1 * S."""
+    if not success:
+        return 0.0
+    denom = max(d0, path_length)
+    return float(success) if denom <= 0 else float(success) * d0 / denom
+
+
+def soft_spl(distance: float, d0: float, path_length: float) -> float:
+    """max(0, 1 - d / d0) * d0 / max(d0, L); 0 when d0 = 0 (nothing to measure)."""
+    if d0 <= 0 or not math.isfinite(distance):
+        return 0.0
+    soft = max(0.0, 1.0 - distance / d0)
+    return soft * d0 / max(d0, path_length)
+
+
+def goal_targets(episode: Episode) -> np.ndarray:
+    """float64 [K, 2] (x, z) of every view point of every goal of the episode; ValueError naming the
+    episode if there is none (a goal without view points cannot be reached)."""
+    pts = []
+    for g in episode.goals:
+        for vp in g.view_points:
+            pts.append((float(vp.position[0]), float(vp.position[2])))
+    if not pts:
+        raise ValueError(f"episode {episode.episode_id!r} ({episode.scene_id}): no goal view points "
+                         f"(goals: {[g.object_id for g in episode.goals]})")
+    return np.asarray(pts, np.float64)
+
+
+class GoalFieldCache:
+    """LRU cache of goal distance fields keyed by (home, goal view points): many episodes share
+    a home and a goal category, and a field costs a Dijkstra over the whole home."""
+
+    def __init__(self, capacity: int = 256):
+        self.capacity = int(capacity)
+        self._d: OrderedDict = OrderedDict()
+        self.hits = 0
+        self.misses = 0
+
+    def get(self, home: Home, targets: np.ndarray) -> np.ndarray:
+        key = (id(home), home.home_id, targets.shape[0], hash(np.round(targets, 4).tobytes()))
+        f = self._d.get(key)
+        if f is not None:
+            self._d.move_to_end(key)
+            self.hits += 1
+            return f[1]
+        self.misses += 1
+        field = geodesic.distance_field(home, targets)
+        self._d[key] = (home, field)   # the home is kept so its id cannot be reused while cached
+        if len(self._d) > self.capacity:
+            self._d.popitem(last=False)
+        return field
+
+
+@dataclass
+class EpisodeMetrics:
+    """Running metrics of one episode (the scalar reference; the vector env keeps the same
+    quantities in arrays and updates them with :func:`update_batch`)."""
+
+    d0: float
+    distance_to_goal: float
+    path_length: float = 0.0
+    collisions: int = 0
+    num_steps: int = 0
+    success: float = 0.0
+    stopped: bool = False
+
+    @classmethod
+    def start(cls, d0: float) -> "EpisodeMetrics":
+        return cls(d0=float(d0), distance_to_goal=float(d0))
+
+    def step(self, moved: float, collided: bool, distance: float, stop_called: bool, success_distance: float,
+             reward: RewardConfig = RewardConfig()) -> float:
+        """Account one action; returns its reward."""
+        prev = self.distance_to_goal
+        self.num_steps += 1
+        self.path_length += float(moved)
+        self.collisions += int(bool(collided))
+        self.distance_to_goal = float(distance)
+        self.stopped = bool(stop_called)
+        self.success = float(stop_called and distance < success_distance)
+        r = reward.slack_reward + reward.collision_reward * float(bool(collided))
+        if math.isfinite(prev) and math.isfinite(distance):
+            r += reward.distance_reward_scale * (prev - distance)
+        r += reward.success_reward * self.success
+        return float(r)
+
+    @property
+    def spl(self) -> float:
+        return spl(self.success, self.d0, self.path_length)
+
+    @property
+    def soft_spl(self) -> float:
+        return soft_spl(self.distance_to_goal, self.d0, self.path_length)
+
+    def as_dict(self) -> dict[str, float]:
+        return {"success": self.success, "spl": self.spl, "soft_spl": self.soft_spl,
+                "distance_to_goal": self.distance_to_goal, "collisions": float(self.collisions),
+                "num_steps": float(self.num_steps), "path_length": self.path_length, "geodesic_distance": self.d0}
+
+
+def update_batch(d_prev: np.ndarray, d: np.ndarray, moved: np.ndarray, collided: np.ndarray, stop_called: np.ndarray,
+                 active: np.ndarray, path_length: np.ndarray, collisions: np.ndarray, num_steps: np.ndarray,
+                 success_distance: float, reward: RewardConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Vectorised :meth:`EpisodeMetrics.step` over N envs (arrays [N], updated in place where
+    ``active``). Returns (reward float32 [N] (0 where inactive), success float64 [N])."""
+    act = active.astype(np.float64)
+    num_steps += active
+    path_length += np.where(active, moved, 0.0)
+    collisions += active & collided
+    success = (stop_called & (d < success_distance) & active).astype(np.float64)
+    finite = np.isfinite(d_prev) & np.isfinite(d)
+    with np.errstate(invalid="ignore"):
+        shaping = np.where(finite, d_prev - d, 0.0)
+    r = (reward.slack_reward + reward.collision_reward * collided + reward.distance_reward_scale * shaping
+         + reward.success_reward * success) * act
+    return r.astype(np.float32), success
+
+
+def spl_batch(success: np.ndarray, d0: np.ndarray, path_length: np.ndarray) -> np.ndarray:
+    """Vectorised :func:`spl`."""
+    denom = np.maximum(d0, path_length)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        v = np.where(denom > 0, d0 / np.where(denom > 0, denom, 1.0), 1.0)
+    return success * v
+
+
+def soft_spl_batch(d: np.ndarray, d0: np.ndarray, path_length: np.ndarray) -> np.ndarray:
+    """Vectorised :func:`soft_spl`."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        safe = np.where(d0 > 0, d0, 1.0)
+        soft = np.maximum(0.0, 1.0 - d / safe)
+        v = soft * d0 / np.maximum(safe, path_length)
+    return np.where((d0 > 0) & np.isfinite(d), v, 0.0)
+
+
+__all__ = ["RewardConfig", "EpisodeMetrics", "GoalFieldCache", "goal_targets", "spl", "soft_spl", "update_batch",
+           "spl_batch", "soft_spl_batch"]

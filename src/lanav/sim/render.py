@@ -1,0 +1,689 @@
+"""Batched egocentric rendering of homes: a numba "fan" raycaster over the 2.5-D cell grid.
+
+World model (see :class:`~lanav.sim.types.Home`): every cell is a vertical prism — FLOOR cells are
+empty between the floor (y = 0) and the ceiling (y = ``wall_height``); solid cells (WALL, FURNITURE,
+OBJECT) fill ``[bottoms, heights]`` and are empty below and above; OUTSIDE is the void.
+
+Camera: a pinhole with ``SimConfig.hfov`` (horizontal, degrees), square pixels, at
+``SimConfig.camera_height`` above the agent's centre, yawed by ``heading`` and pitched by ``tilt``
+(positive: up). Pixel (v, u) (row, column) has the camera-frame ray
+``(x_c, y_c, -1)``, ``x_c = (u + .5 - W/2)/f``, ``y_c = (H/2 - v - .5)/f``, ``f = (W/2)/tan(hfov/2)``,
+rotated by the pitch: horizontal-forward ``cos(t) - y_c sin(t)``, lateral ``x_c``, vertical
+``sin(t) + y_c cos(t)``.
+
+Why "fans" and not plain columns: in a 2.5-D world every ray with the same *azimuth* (horizontal
+direction) lies in one vertical half-plane, so one 2-D march of the grid along that azimuth serves
+all of them. Without pitch the pixels of an image column share an azimuth (the classic column
+raycaster). With pitch they do not (verticals converge), so for a tilted camera each pixel is
+assigned to the nearest of a set of azimuths ("fans") spaced at most the centre pixel's angular
+pitch apart; a pixel's elevation ``tan(e) = vertical / |horizontal|`` stays exact. At zero tilt the
+fans are exactly the columns. The pixel -> (fan, tan e) tables are computed once per tilt value.
+
+Per fan, the grid is walked with a DDA from the camera cell outward (near to far). Each cell
+crossed on [t_in, t_out] (horizontal distances) contributes, in tan-elevation, its floor
+``[-h_c/t_in, -h_c/t_out]``, its ceiling, and for a solid its front face at ``t_in``, its top
+(if below the eye) or its underside (if above). The fan's pixels, sorted by tan-elevation, are
+filled by a bottom front (floor, floor-standing solids: everything below it is drawn) and a top
+front (ceiling), both amortised O(1) per cell, plus a per-pixel "filled" mask for floating spans
+(raised objects). The march ends when every pixel of the fan is filled (a wall) or at the void.
+
+Shading: base colour (``palette`` / ``palette_secondary`` by the material's pattern, in world
+units: ``PATTERN_PERIOD`` metre bands along the face, up the height, or both for checker; floors
+by their cell's material, i.e. by room), times a face-orientation factor, times a distance term
+``1 / (1 + SHADE_PER_M * t)``. Depth (optional) is the z-depth along the camera's optical axis.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from lanav.sim.types import FLOOR, OUTSIDE, WALL, Home, SimConfig
+
+PATTERN_PERIOD = 0.15          # metres per stripe / checker square
+SHADE_PER_M = 0.06             # distance darkening
+FACE_X_SHADE = 1.0             # faces whose normal is along x
+FACE_Z_SHADE = 0.82            # faces whose normal is along z
+TOP_SHADE = 1.08               # horizontal tops of solids
+UNDER_SHADE = 0.6              # undersides of raised solids
+CEILING_RGB = (0.92, 0.92, 0.90)
+VOID_RGB = (0.0, 0.0, 0.0)
+MAX_DEPTH = 50.0               # depth written for void pixels
+
+
+# ============================================================================ camera tables
+@dataclass(frozen=True)
+class CameraTable:
+    """Pixel -> fan assignment of one (width, height, hfov, tilt).
+
+    fan_tan: float64 [F], tan of each fan's azimuth relative to the heading (right positive)
+    fan_cos/fan_sin: float64 [F], cos / sin of the azimuth
+    fan_ptr: int64 [F + 1], the pixels of fan f are entries fan_ptr[f]:fan_ptr[f+1] of the arrays below
+    pix: int32 [H*W], flat pixel index v*W + u, sorted by fan then by tan-elevation (ascending)
+    pix_te: float64 [H*W], tan of the ray's elevation above the horizontal
+    pix_inv_hn: float64 [H*W], z-depth per metre of horizontal distance along the ray
+    """
+
+    width: int
+    height: int
+    hfov: float
+    tilt: float
+    fan_sin: np.ndarray
+    fan_cos: np.ndarray
+    fan_ptr: np.ndarray
+    pix: np.ndarray
+    pix_te: np.ndarray
+    pix_inv_hn: np.ndarray
+
+    @property
+    def num_fans(self) -> int:
+        return int(self.fan_sin.shape[0])
+
+
+def camera_table(width: int, height: int, hfov_deg: float, tilt: float) -> CameraTable:
+    """Build the fan table of a pinhole camera pitched by ``tilt`` radians (see module doc)."""
+    if width < 1 or height < 1:
+        raise ValueError(f"image size must be positive, got {width}x{height}")
+    if not 0.0 < hfov_deg < 179.0:
+        raise ValueError(f"hfov must be in (0, 179) degrees, got {hfov_deg}")
+    f = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
+    xc = (np.arange(width, dtype=np.float64) + 0.5 - width / 2.0) / f
+    yc = (height / 2.0 - np.arange(height, dtype=np.float64) - 0.5) / f
+    XC, YC = np.meshgrid(xc, yc)                      # [H, W]
+    c, s = math.cos(tilt), math.sin(tilt)
+    lat = XC
+    vert = s + YC * c
+    fwd = c - YC * s
+    hn = np.hypot(lat, fwd)
+    if np.any(hn < 1e-6):
+        raise ValueError(f"tilt {math.degrees(tilt):.1f} deg points a pixel straight up or down; lower it")
+    alpha = np.arctan2(lat, fwd)                      # azimuth, right positive
+    te = vert / hn
+    if abs(tilt) < 1e-12:
+        fan_alpha = np.arctan(xc)
+        fan_of = np.broadcast_to(np.arange(width), (height, width))
+    else:
+        step = math.atan(1.0 / f)                     # the centre pixel's angular pitch
+        a0, a1 = float(alpha.min()), float(alpha.max())
+        nf = max(1, int(math.ceil((a1 - a0) / step)) + 1)
+        fan_alpha = np.linspace(a0, a1, nf) if nf > 1 else np.array([0.5 * (a0 + a1)])
+        fan_of = np.rint((alpha - a0) / max(a1 - a0, 1e-12) * (nf - 1)).astype(np.int64)
+    flat_fan = np.ascontiguousarray(fan_of).reshape(-1)
+    flat_te = te.reshape(-1)
+    order = np.lexsort((flat_te, flat_fan))
+    counts = np.bincount(flat_fan, minlength=len(fan_alpha))
+    ptr = np.zeros(len(fan_alpha) + 1, np.int64)
+    np.cumsum(counts, out=ptr[1:])
+    return CameraTable(width, height, float(hfov_deg), float(tilt), np.sin(fan_alpha), np.cos(fan_alpha), ptr,
+                       order.astype(np.int32), flat_te[order].astype(np.float64),
+                       (1.0 / hn).reshape(-1)[order].astype(np.float64))
+
+
+class _TableSet:
+    """The camera tables of every tilt seen so far, concatenated for the kernel (rebuilt on a new tilt)."""
+
+    def __init__(self, width: int, height: int, hfov: float, camera_height: float, shade_k: float = SHADE_PER_M):
+        self.width, self.height, self.hfov = width, height, hfov
+        self.camera_height, self.shade_k = camera_height, shade_k
+        self._keys: dict[int, int] = {}
+        self._tables: list[CameraTable] = []
+        self.arrays: tuple = ()
+
+    @staticmethod
+    def _key(tilt: float) -> int:
+        return int(round(tilt * 1e6))   # micro-radians: tilts come from a few discrete steps
+
+    def indices(self, tilts: np.ndarray) -> np.ndarray:
+        out = np.empty(len(tilts), np.int64)
+        rebuild = False
+        for k, t in enumerate(tilts):
+            key = self._key(float(t))
+            idx = self._keys.get(key)
+            if idx is None:
+                idx = len(self._tables)
+                self._tables.append(camera_table(self.width, self.height, self.hfov, key * 1e-6))
+                self._keys[key] = idx
+                rebuild = True
+            out[k] = idx
+        if rebuild or not self.arrays:
+            self._concat()
+        return out
+
+    def _concat(self) -> None:
+        fan_off, pix_off = [0], [0]
+        for t in self._tables:
+            fan_off.append(fan_off[-1] + t.num_fans)
+            pix_off.append(pix_off[-1] + len(t.pix))
+        ptr = np.concatenate([t.fan_ptr[:-1] + po for t, po in zip(self._tables, pix_off)] + [np.array([pix_off[-1]])])
+        te = np.concatenate([t.pix_te for t in self._tables])
+        with np.errstate(divide="ignore"):
+            inv_te = np.where(np.abs(te) > 1e-12, 1.0 / np.where(te == 0, 1.0, te), 1e12)
+        # floor distance and its shade depend on the pixel only (fixed camera height): precomputed
+        floor_shade = np.where(te < 0, 1.0 / (1.0 + self.shade_k * (-self.camera_height) * inv_te), 0.0)
+        self.arrays = (
+            np.array(fan_off, np.int64), np.concatenate([t.fan_sin for t in self._tables]),
+            np.concatenate([t.fan_cos for t in self._tables]), ptr.astype(np.int64),
+            np.concatenate([t.pix for t in self._tables]), te, inv_te,
+            np.concatenate([t.pix_inv_hn for t in self._tables]), floor_shade,
+        )
+        self.max_fans = max(t.num_fans for t in self._tables)
+
+
+# ============================================================================ packed homes
+def floor_materials(home: Home) -> np.ndarray:
+    """int32 [nz, nx]: the floor material under every cell (FLOOR cells: their own material; others:
+    the material of the nearest FLOOR cell along rows/columns, so the floor under a raised object is
+    the room's floor)."""
+    mat = home.material.astype(np.int32)
+    floor = home.cells == FLOOR
+    out = np.where(floor, mat, -1).astype(np.int32)
+    if not floor.any():
+        return np.zeros_like(mat)
+    # a few rounds of 4-neighbour propagation reach every cell under furniture (a few metres at most);
+    # the rest (inside thick walls, outside) is never seen as floor
+    for _ in range(64):
+        missing = out < 0
+        if not missing.any():
+            break
+        cand = out.copy()
+        for sh, ax in ((1, 0), (-1, 0), (1, 1), (-1, 1)):
+            rolled = np.roll(out, sh, axis=ax)
+            # no wrap-around
+            if ax == 0:
+                rolled[0 if sh == 1 else -1, :] = -1
+            else:
+                rolled[:, 0 if sh == 1 else -1] = -1
+            take = (cand < 0) & (rolled >= 0)
+            cand[take] = rolled[take]
+        out = cand
+    out[out < 0] = int(mat[floor][0])
+    return out
+
+
+class HomeAtlas:
+    """Homes packed into flat arrays for the batched numba kernels (render, physics).
+
+    ``index(home)`` registers a home (once; keyed by object identity, the home is kept alive) and
+    returns its index. Flat arrays grow by doubling, so registering many homes costs amortised O(size).
+
+    Per home h: ``off[h]`` start in the cell arrays, ``nz[h]``, ``nx[h]``, ``cell[h]`` size (m),
+    ``wall_h[h]``, ``pal_off[h]`` start in the palette arrays. Cell arrays (flat, row-major per home):
+    ``kind`` uint8, ``top``/``bottom`` float32, ``mat``/``floor_mat`` int32 (global palette indices),
+    ``nav`` uint8. Palette: ``rgb1``/``rgb2`` float32 [P, 3] in 0..255, ``pattern`` uint8 [P].
+    """
+
+    def __init__(self) -> None:
+        self._ids: dict[int, int] = {}
+        self.homes: list[Home] = []
+        self.off = np.zeros(0, np.int64)
+        self.nz = np.zeros(0, np.int64)
+        self.nx = np.zeros(0, np.int64)
+        self.cell = np.zeros(0, np.float64)
+        self.wall_h = np.zeros(0, np.float64)
+        self.pal_off = np.zeros(0, np.int64)
+        self._n = 0
+        self._p = 0
+        self.kind = np.zeros(0, np.uint8)
+        self.top = np.zeros(0, np.float32)
+        self.bottom = np.zeros(0, np.float32)
+        self.mat = np.zeros(0, np.int32)
+        self.floor_mat = np.zeros(0, np.int32)
+        self.nav = np.zeros(0, np.uint8)
+        self.rgb1 = np.zeros((0, 3), np.float32)
+        self.rgb2 = np.zeros((0, 3), np.float32)
+        self.pattern = np.zeros(0, np.uint8)
+
+    def __len__(self) -> int:
+        return len(self.homes)
+
+    def index(self, home: Home) -> int:
+        h = self._ids.get(id(home))
+        if h is not None:
+            return h
+        return self._add(home)
+
+    def indices(self, homes) -> np.ndarray:
+        return np.array([self.index(h) for h in homes], np.int64)
+
+    @staticmethod
+    def _grow(a: np.ndarray, need: int) -> np.ndarray:
+        if need <= a.shape[0]:
+            return a
+        cap = max(need, 2 * a.shape[0], 1024)
+        b = np.zeros((cap,) + a.shape[1:], a.dtype)
+        b[: a.shape[0]] = a
+        return b
+
+    def _add(self, home: Home) -> int:
+        nz, nx = home.shape
+        for name in ("heights", "bottoms", "material", "navigable"):
+            if getattr(home, name).shape != (nz, nx):
+                raise ValueError(f"home {home.home_id!r}: {name} has shape {getattr(home, name).shape}, "
+                                 f"expected the cells' {(nz, nx)}")
+        pal = np.asarray(home.palette, np.float32).reshape(-1, 3)
+        m = pal.shape[0]
+        if home.material.size and (home.material.min() < 0 or home.material.max() >= m):
+            raise ValueError(f"home {home.home_id!r}: material indices must be in 0..{m - 1}, got "
+                             f"{int(home.material.min())}..{int(home.material.max())}")
+        sec = home.palette_secondary
+        sec = pal if sec is None else np.asarray(sec, np.float32).reshape(-1, 3)
+        pat = np.asarray(home.pattern, np.uint8).reshape(-1)
+        if sec.shape[0] != m or pat.shape[0] != m:
+            raise ValueError(f"home {home.home_id!r}: palette {pal.shape}, palette_secondary {sec.shape} and "
+                             f"pattern {pat.shape} must all have {m} materials")
+        n, p = self._n, self._p
+        c = nz * nx
+        for name in ("kind", "top", "bottom", "mat", "floor_mat", "nav"):
+            setattr(self, name, self._grow(getattr(self, name), n + c))
+        for name in ("rgb1", "rgb2", "pattern"):
+            setattr(self, name, self._grow(getattr(self, name), p + m))
+        self.kind[n:n + c] = np.asarray(home.cells, np.uint8).reshape(-1)
+        self.top[n:n + c] = np.asarray(home.heights, np.float32).reshape(-1)
+        self.bottom[n:n + c] = np.asarray(home.bottoms, np.float32).reshape(-1)
+        self.mat[n:n + c] = np.asarray(home.material, np.int32).reshape(-1) + p
+        self.floor_mat[n:n + c] = floor_materials(home).reshape(-1) + p
+        self.nav[n:n + c] = np.asarray(home.navigable, np.uint8).reshape(-1)
+        self.rgb1[p:p + m] = np.clip(pal, 0.0, 1.0) * 255.0
+        self.rgb2[p:p + m] = np.clip(sec, 0.0, 1.0) * 255.0
+        self.pattern[p:p + m] = pat
+        self.off = np.append(self.off, n)
+        self.nz = np.append(self.nz, nz)
+        self.nx = np.append(self.nx, nx)
+        self.cell = np.append(self.cell, float(home.cell_size))
+        self.wall_h = np.append(self.wall_h, float(home.wall_height))
+        self.pal_off = np.append(self.pal_off, p)
+        self._n, self._p = n + c, p + m
+        self.homes.append(home)
+        h = len(self.homes) - 1
+        self._ids[id(home)] = h
+        return h
+
+
+# ============================================================================ kernel
+@nb.njit(cache=True)
+def _band(v, period):
+    return int(math.floor(v / period)) & 1
+
+
+@nb.njit(cache=True)
+def _pick(pattern, a, b, period):
+    """1 where the secondary colour shows: pattern 1 horizontal stripes (bands of the height a),
+    2 vertical stripes (bands of the along-face coordinate b), 3 checker."""
+    if pattern == 1:
+        return _band(a, period)
+    if pattern == 2:
+        return _band(b, period)
+    if pattern == 3:
+        return _band(a, period) ^ _band(b, period)
+    return 0
+
+
+@nb.njit(cache=True)
+def _u8(v):
+    v = v + 0.5
+    if v >= 255.0:
+        return np.uint8(255)
+    if v <= 0.0:
+        return np.uint8(0)
+    return np.uint8(v)
+
+
+@nb.njit(cache=True)
+def _put(rgb, q3, r, g, b, s):
+    rgb[q3] = _u8(r * s)
+    rgb[q3 + 1] = _u8(g * s)
+    rgb[q3 + 2] = _u8(b * s)
+
+
+@nb.njit(cache=True, parallel=True, fastmath={"nsz", "arcp", "contract", "afn"})
+def render_flat(kind, top, bottom, mat, floor_mat, rgb1, rgb2, pattern, home_off, home_nz, home_nx, home_cell,
+                home_wall, env_home, env_x, env_z, env_heading, env_table, cam_h, tab_fan_off, fan_sin, fan_cos,
+                fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, pix_floor_shade, max_fans, rgb, depth, want_depth,
+                mask, active, ceil_rgb, void_rgb, shade_k, period):
+    """Render N envs in one call (see the module doc for the method).
+
+    Homes: the :class:`HomeAtlas` arrays; envs: env_home/env_table int64 [N], env_x/env_z/env_heading
+    float64 [N], active bool [N] (inactive envs get black frames); tables: the concatenated
+    :class:`CameraTable` arrays (+ per-pixel 1/tan(elevation) and floor shade). Writes rgb uint8
+    [N*H*W*3] (flat) and depth float32 [N*H*W] (if want_depth). ``mask`` uint8 [N, H*W] marks pixels
+    drawn by floating spans; it must be all zero on entry and is left all zero. Parallel over
+    (env, fan) pairs.
+    """
+    N = env_x.shape[0]
+    P = rgb.shape[0] // (3 * N) if N > 0 else 0
+    total = N * max_fans
+    for q in nb.prange(total):
+        n = q // max_fans
+        f = q - n * max_fans
+        tb = env_table[n]
+        f0 = tab_fan_off[tb]
+        nf = tab_fan_off[tb + 1] - f0
+        if not active[n]:
+            if f == 0:
+                for p in range(3 * P):
+                    rgb[n * 3 * P + p] = 0
+                if want_depth:
+                    for p in range(P):
+                        depth[n * P + p] = 0.0
+            continue
+        if f >= nf:
+            continue
+        gf = f0 + f
+        k0 = fan_ptr[gf]
+        k1 = fan_ptr[gf + 1]
+        if k1 <= k0:
+            continue
+        base = fan_ptr[f0]           # the table's first pixel: mask index = k - base
+        h = env_home[n]
+        off = home_off[h]
+        nz = home_nz[h]
+        nx = home_nx[h]
+        c = home_cell[h]
+        wh = home_wall[h]
+        x0 = env_x[n]
+        z0 = env_z[n]
+        th = env_heading[n]
+        # world direction of the fan: the forward (-sin th, -cos th) rotated right by the azimuth
+        sa = fan_sin[gf]
+        ca = fan_cos[gf]
+        dx = -math.sin(th) * ca + math.cos(th) * sa
+        dz = -math.cos(th) * ca - math.sin(th) * sa
+        lo = k0          # pixels [k0, lo) are drawn (bottom front)
+        hi = k1          # pixels [hi, k1) are drawn (top front)
+        floating = False  # any pixel drawn out of the fronts (then ``mask`` is consulted)
+        ch = cam_h
+        ceil_h = wh - ch
+        cr = ceil_rgb[0]
+        cg = ceil_rgb[1]
+        cb = ceil_rgb[2]
+        # DDA setup (distances t are horizontal metres along the fan)
+        j = int(math.floor(x0 / c))
+        i = int(math.floor(z0 / c))
+        if dx > 1e-12:
+            sj = 1
+            tmx = ((j + 1) * c - x0) / dx
+            tdx = c / dx
+        elif dx < -1e-12:
+            sj = -1
+            tmx = (x0 - j * c) / (-dx)
+            tdx = c / (-dx)
+        else:
+            sj = 0
+            tmx = 1e30
+            tdx = 1e30
+        if dz > 1e-12:
+            si = 1
+            tmz = ((i + 1) * c - z0) / dz
+            tdz = c / dz
+        elif dz < -1e-12:
+            si = -1
+            tmz = (z0 - i * c) / (-dz)
+            tdz = c / (-dz)
+        else:
+            si = 0
+            tmz = 1e30
+            tdz = 1e30
+        t_in = 0.0
+        side = 0         # 0: entered through an x boundary (face normal along x), 1: through a z boundary
+        for _ in range(4 * (nz + nx) + 8):
+            if i < 0 or j < 0 or i >= nz or j >= nx:
+                break
+            if tmx < tmz:
+                t_out = tmx
+                nside = 0
+            else:
+                t_out = tmz
+                nside = 1
+            if t_out < 1e-6:
+                t_out = 1e-6
+            ci = off + i * nx + j
+            kd = kind[ci]
+            if kd == OUTSIDE:
+                break
+            bt = 0.0
+            tp = 0.0
+            solid = kd != FLOOR
+            if solid:
+                bt = bottom[ci]
+                tp = top[ci]
+                if tp <= bt:
+                    solid = False
+            if solid:
+                tin = t_in if t_in > 1e-4 else 1e-4
+                m = mat[ci]
+                pat = pattern[m]
+                fshade = (FACE_X_SHADE if side == 0 else FACE_Z_SHADE) / (1.0 + shade_k * tin)
+                # the front face has one shade: its two colours as bytes
+                a_r = _u8(rgb1[m, 0] * fshade)
+                a_g = _u8(rgb1[m, 1] * fshade)
+                a_b = _u8(rgb1[m, 2] * fshade)
+                b_r = _u8(rgb2[m, 0] * fshade)
+                b_g = _u8(rgb2[m, 1] * fshade)
+                b_b = _u8(rgb2[m, 2] * fshade)
+                u_face = (z0 + dz * tin) if side == 0 else (x0 + dx * tin)
+                vband = _band(u_face, period)
+                te_face_lo = (bt - ch) / tin
+                te_face_hi = (tp - ch) / tin
+                if bt <= 1e-6:
+                    # floor-standing: the face extends the bottom front
+                    while lo < hi and pix_te[lo] <= te_face_hi:
+                        if not (floating and mask[n, lo - base] != 0):
+                            p = pix[lo]
+                            q3 = (n * P + p) * 3
+                            if pat == 0:
+                                sel = 0
+                            elif pat == 2:
+                                sel = vband
+                            else:
+                                sel = _band(ch + pix_te[lo] * tin, period)
+                                if pat == 3:
+                                    sel ^= vband
+                            if sel:
+                                rgb[q3 + 0] = b_r
+                                rgb[q3 + 1] = b_g
+                                rgb[q3 + 2] = b_b
+                            else:
+                                rgb[q3 + 0] = a_r
+                                rgb[q3 + 1] = a_g
+                                rgb[q3 + 2] = a_b
+                            if want_depth:
+                                depth[n * P + p] = tin * pix_inv_hn[lo]
+                        lo += 1
+                    if tp < ch:
+                        # its top, seen from above, up to the far edge
+                        te_top = (tp - ch) / t_out
+                        while lo < hi and pix_te[lo] <= te_top:
+                            if not (floating and mask[n, lo - base] != 0):
+                                p = pix[lo]
+                                q3 = (n * P + p) * 3
+                                t = (tp - ch) * pix_inv_te[lo]
+                                s = TOP_SHADE / (1.0 + shade_k * t)
+                                sel = _pick(pat, z0 + dz * t, x0 + dx * t, period) if pat != 0 else 0
+                                if sel:
+                                    _put(rgb, q3, rgb2[m, 0], rgb2[m, 1], rgb2[m, 2], s)
+                                else:
+                                    _put(rgb, q3, rgb1[m, 0], rgb1[m, 1], rgb1[m, 2], s)
+                                if want_depth:
+                                    depth[n * P + p] = t * pix_inv_hn[lo]
+                            lo += 1
+                else:
+                    # raised solid: a floating span [underside or face bottom, top or face top]
+                    a = te_face_lo
+                    b = te_face_hi
+                    if tp < ch:
+                        b = (tp - ch) / t_out
+                    if bt > ch:
+                        a = (bt - ch) / t_out
+                    L = lo
+                    R = hi
+                    while L < R:                      # first pixel with te >= a
+                        mid = (L + R) >> 1
+                        if pix_te[mid] < a:
+                            L = mid + 1
+                        else:
+                            R = mid
+                    k = L
+                    while k < hi and pix_te[k] <= b:
+                        if not (floating and mask[n, k - base] != 0):
+                            p = pix[k]
+                            q3 = (n * P + p) * 3
+                            te = pix_te[k]
+                            if te < te_face_lo or te > te_face_hi:
+                                # underside (bottom above the eye) or top (below the eye)
+                                t = ((bt if te < te_face_lo else tp) - ch) * pix_inv_te[k]
+                                s = (UNDER_SHADE if te < te_face_lo else TOP_SHADE) / (1.0 + shade_k * t)
+                                sel = _pick(pat, z0 + dz * t, x0 + dx * t, period) if pat != 0 else 0
+                                if sel:
+                                    _put(rgb, q3, rgb2[m, 0], rgb2[m, 1], rgb2[m, 2], s)
+                                else:
+                                    _put(rgb, q3, rgb1[m, 0], rgb1[m, 1], rgb1[m, 2], s)
+                            else:
+                                t = tin
+                                if _pick(pat, ch + te * tin, u_face, period):
+                                    rgb[q3 + 0] = b_r
+                                    rgb[q3 + 1] = b_g
+                                    rgb[q3 + 2] = b_b
+                                else:
+                                    rgb[q3 + 0] = a_r
+                                    rgb[q3 + 1] = a_g
+                                    rgb[q3 + 2] = a_b
+                            if want_depth:
+                                depth[n * P + p] = t * pix_inv_hn[k]
+                            mask[n, k - base] = 1
+                        k += 1
+                    floating = True
+            if (not solid) or bt > 1e-6:
+                # the floor of this cell (under a raised solid too)
+                fm = floor_mat[ci]
+                fpat = pattern[fm]
+                fr1 = rgb1[fm, 0]
+                fg1 = rgb1[fm, 1]
+                fb1 = rgb1[fm, 2]
+                te_floor = -ch / t_out
+                while lo < hi and pix_te[lo] <= te_floor:
+                    if not (floating and mask[n, lo - base] != 0):
+                        p = pix[lo]
+                        q3 = (n * P + p) * 3
+                        s = pix_floor_shade[lo]
+                        sel = 0
+                        if fpat != 0:
+                            t = -ch * pix_inv_te[lo]
+                            sel = _pick(fpat, z0 + dz * t, x0 + dx * t, period)
+                        if sel:
+                            _put(rgb, q3, rgb2[fm, 0], rgb2[fm, 1], rgb2[fm, 2], s)
+                        else:
+                            _put(rgb, q3, fr1, fg1, fb1, s)
+                        if want_depth:
+                            depth[n * P + p] = -ch * pix_inv_te[lo] * pix_inv_hn[lo]
+                    lo += 1
+            if (not solid) or tp < wh - 1e-6:
+                # the ceiling above this cell
+                te_ceil = ceil_h / t_out
+                while hi > lo and pix_te[hi - 1] > te_ceil:
+                    k = hi - 1
+                    if not (floating and mask[n, k - base] != 0):
+                        p = pix[k]
+                        q3 = (n * P + p) * 3
+                        t = ceil_h * pix_inv_te[k]
+                        _put(rgb, q3, cr, cg, cb, 0.95 / (1.0 + shade_k * t))
+                        if want_depth:
+                            depth[n * P + p] = t * pix_inv_hn[k]
+                    hi -= 1
+            if lo >= hi:
+                break
+            # next cell
+            t_in = t_out
+            side = nside
+            if nside == 0:
+                j += sj
+                tmx += tdx
+            else:
+                i += si
+                tmz += tdz
+        # the void (outside the home or the grid) takes the pixels left between the fronts
+        for k in range(lo, hi):
+            if not (floating and mask[n, k - base] != 0):
+                p = pix[k]
+                q3 = (n * P + p) * 3
+                rgb[q3 + 0] = _u8(void_rgb[0])
+                rgb[q3 + 1] = _u8(void_rgb[1])
+                rgb[q3 + 2] = _u8(void_rgb[2])
+                if want_depth:
+                    depth[n * P + p] = MAX_DEPTH
+        if floating:
+            for k in range(k0, k1):
+                mask[n, k - base] = 0
+
+
+# ============================================================================ public API
+class Renderer:
+    """Batched egocentric renderer for a :class:`SimConfig` (image size, hfov, camera height, depth).
+
+    ``render(homes, states)`` -> uint8 [N, H, W, 3] (and float32 [N, H, W] depth when
+    ``config.depth``), one numba call for all N views; homes are packed once into a
+    :class:`HomeAtlas` (kept alive by the renderer) and camera tables built once per tilt value.
+    Deterministic: the same homes and states give identical frames.
+    """
+
+    def __init__(self, config: SimConfig = SimConfig()):
+        self.config = config
+        self.atlas = HomeAtlas()
+        self.tables = _TableSet(int(config.width), int(config.height), float(config.hfov), float(config.camera_height))
+        self._bufs: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._ceil = np.array(CEILING_RGB, np.float64) * 255.0
+        self._void = np.array(VOID_RGB, np.float64) * 255.0
+
+    def _buffers(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        b = self._bufs.get(n)
+        if b is None:
+            hw = self.config.height * self.config.width
+            b = (np.zeros(n * hw * 3, np.uint8), np.zeros(n * hw if self.config.depth else 1, np.float32),
+                 np.zeros((n, hw), np.uint8))
+            self._bufs = {n: b}
+        return b
+
+    def render_arrays(self, env_home: np.ndarray, x: np.ndarray, z: np.ndarray, heading: np.ndarray,
+                      tilt: np.ndarray, active: np.ndarray | None = None, copy: bool = True):
+        """Render from packed state arrays: env_home int64 [N] (indices into ``self.atlas``),
+        x/z/heading/tilt float64 [N]; active bool [N] (inactive: black). Returns rgb uint8 [N,H,W,3]
+        (and depth float32 [N,H,W] if config.depth). copy=False returns views of reused buffers."""
+        cfg = self.config
+        n = int(len(x))
+        tab = self.tables.indices(np.asarray(tilt, np.float64))
+        rgb, depth, filled = self._buffers(n)
+        if active is None:
+            active = np.ones(n, np.bool_)
+        a = self.atlas
+        (fan_off, fan_sin, fan_cos, fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, floor_shade) = self.tables.arrays
+        render_flat(a.kind, a.top, a.bottom, a.mat, a.floor_mat, a.rgb1, a.rgb2, a.pattern, a.off, a.nz, a.nx,
+                    a.cell, a.wall_h, np.asarray(env_home, np.int64), np.asarray(x, np.float64),
+                    np.asarray(z, np.float64), np.asarray(heading, np.float64), tab, float(cfg.camera_height),
+                    fan_off, fan_sin, fan_cos, fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, floor_shade,
+                    int(self.tables.max_fans), rgb,
+                    depth, bool(cfg.depth), filled, np.asarray(active, np.bool_), self._ceil, self._void,
+                    SHADE_PER_M, PATTERN_PERIOD)
+        out = rgb.reshape(n, cfg.height, cfg.width, 3)
+        if copy:
+            out = out.copy()
+        if cfg.depth:
+            d = depth.reshape(n, cfg.height, cfg.width)
+            return out, (d.copy() if copy else d)
+        return out
+
+    def render(self, homes, states):
+        """homes: list[Home] [N]; states: list[AgentState] [N] -> uint8 [N, H, W, 3]
+        (+ float32 [N, H, W] depth when ``config.depth``)."""
+        if len(homes) != len(states):
+            raise ValueError(f"need one state per home, got {len(homes)} homes and {len(states)} states")
+        idx = self.atlas.indices(homes)
+        x = np.array([s.x for s in states], np.float64)
+        z = np.array([s.z for s in states], np.float64)
+        hd = np.array([s.heading for s in states], np.float64)
+        tl = np.array([s.tilt for s in states], np.float64)
+        return self.render_arrays(idx, x, z, hd, tl)
+
+
+__all__ = ["Renderer", "HomeAtlas", "CameraTable", "camera_table", "render_flat", "floor_materials", "WALL"]

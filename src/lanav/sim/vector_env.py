@@ -1,0 +1,376 @@
+"""N embedded-OVON episodes stepped in one call: batched physics, metrics and rendering.
+
+:class:`OVONVectorEnv` follows gymnasium's ``VectorEnv`` conventions with **same-step auto-reset**
+(habitat-baselines' style, ``metadata["autoreset_mode"] = AutoresetMode.SAME_STEP``):
+
+* ``step(actions)`` applies ``actions`` (int [N], habitat's order, ValueError if outside 0..5) to every
+  running env. An episode ends when the agent calls ``stop`` (``terminated``) or reaches
+  ``SimConfig.max_steps`` actions (``truncated``). Where an env's episode ends at this step, the
+  returned observation is already the *first* observation of its next episode
+  (``prev_action == -1``), ``info["_final"][i]`` is True, and the per-episode metrics of the episode
+  that just ended are in ``info["success"]``, ``["spl"]``, ``["soft_spl"]``,
+  ``["distance_to_goal"]``, ``["collisions"]``, ``["num_steps"]``, ``["path_length"]``,
+  ``["geodesic_distance"]`` (d0), ``["episode_id"]``, ``["scene_id"]``, ``["object_category"]``
+  (arrays [N], valid where ``_final``). ``terminated``/``truncated``/``reward`` refer to the step
+  just taken. The final observation of an ended episode is not rendered (pass
+  ``autoreset=False`` to keep ended envs in place until :meth:`reset_env`).
+* Observations: ``rgb`` uint8 [N, H, W, 3], ``goal`` str array [N] (the episode's goal text, maybe a
+  synonym), ``prev_action`` int64 [N] (-1 at an episode start), and ``depth`` float32 [N, H, W]
+  when ``SimConfig.depth``. No pose is given.
+
+Episode order (``episodes_per_env``):
+
+* ``"auto"`` (default): ``None`` if ``shuffle`` else ``"all"``;
+* ``None``: training — env ``i`` walks the dataset forever, reshuffled every pass (if ``shuffle``)
+  with ``numpy.random.default_rng(seed + i)``;
+* ``"all"``: evaluation — every dataset episode runs exactly once, dealt round-robin to the envs
+  (env ``i`` gets episodes ``i, i+N, ...``, in dataset order or shuffled once if ``shuffle``);
+* an int ``k``: env ``i`` runs the first ``k`` episodes of its training stream.
+
+In the finite modes an env whose share is done *idles*: it ignores its actions, returns black
+frames, an empty goal and ``prev_action`` 0, never reports another final, and ``active[i]`` is False.
+``num_remaining`` counts the episodes not yet finished (running or queued), ``done`` is True when
+every env idles. Seeds: env ``i`` of ``OVONVectorEnv(..., seed=s)`` behaves exactly as
+``OVONEnv(..., seed=s + i)`` (same episodes, same frames, same metrics).
+
+Experts: :meth:`expert_action` returns the ``"teacher"`` (OVON's frontier teacher) or ``"oracle"``
+action of every env for its current state (lanav.sim.experts, one stateful expert per episode,
+built on first use). The teacher keeps a fog-of-war map updated at the states it is queried on, so
+query it every step when you use it (DAgger does); repeated queries within one step are cached.
+"""
+
+from __future__ import annotations
+
+import math
+import string
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from lanav.sim import experts as experts_mod
+from lanav.sim import geodesic
+from lanav.sim.agent import AgentState, check_actions, heading_from_quaternion, is_free, step_agents_flat
+from lanav.sim.metrics import (RewardConfig, goal_targets, soft_spl_batch, spl_batch, update_batch)
+from lanav.sim.render import Renderer
+from lanav.sim.types import NUM_ACTIONS, STOP, Episode, Home, SimConfig
+
+GOAL_CHARSET = string.ascii_letters + string.digits + " -_'/&.,()+"
+GOAL_MAX_LENGTH = 128
+EXPERT_KINDS = ("teacher", "oracle")
+INFO_FLOAT_KEYS = ("success", "spl", "soft_spl", "distance_to_goal", "collisions", "num_steps", "path_length",
+                   "geodesic_distance")
+INFO_STR_KEYS = ("episode_id", "scene_id", "object_category")
+
+
+def reward_config_from(reward: Any) -> RewardConfig:
+    """A :class:`RewardConfig` from itself or from a trainer-style options object with ``kind``
+    ("distance" or "ovon_finetune"), ``slack``, ``success``, ``collision``, ``distance_coef``."""
+    if reward is None:
+        return RewardConfig()
+    if isinstance(reward, RewardConfig):
+        return reward
+    names = ("kind", "slack", "success", "collision", "distance_coef")
+    if all(hasattr(reward, n) for n in names[1:]):
+        kind = getattr(reward, "kind", "distance")
+        if kind not in ("distance", "ovon_finetune"):
+            raise ValueError(f"reward kind must be 'distance' or 'ovon_finetune', got {kind!r}")
+        return RewardConfig(slack_reward=float(reward.slack), success_reward=float(reward.success),
+                            collision_reward=float(reward.collision),
+                            distance_reward_scale=float(reward.distance_coef) if kind == "distance" else 0.0)
+    raise ValueError(f"reward must be a lanav.sim.metrics.RewardConfig or have fields {names}, got {reward!r}")
+
+
+def _idle_episode() -> Episode:
+    return Episode(episode_id="", scene_id="", start_position=(0.0, 0.0, 0.0), start_rotation=(0.0, 0.0, 0.0, 1.0),
+                   object_category="", goals=[], geodesic_distance=0.0, euclidean_distance=0.0)
+
+
+class _EpisodeStream:
+    """The episode order of one env (see the module doc)."""
+
+    def __init__(self, n_total: int, env_index: int, num_envs: int, seed: int, shuffle: bool, mode):
+        self.n, self.shuffle, self.mode = n_total, shuffle, mode
+        self.rng = np.random.default_rng(seed + env_index)
+        if mode == "all":
+            order = np.arange(n_total)
+            if shuffle:
+                order = np.random.default_rng(seed).permutation(n_total)
+            self.queue = list(order[env_index::num_envs])
+        else:
+            self.limit = None if mode is None else int(mode)
+            self.taken = 0
+            self._perm = np.zeros(0, np.int64)
+            self._pos = 0
+
+    def remaining(self) -> float:
+        if self.mode == "all":
+            return len(self.queue)
+        if self.limit is None:
+            return math.inf
+        return self.limit - self.taken
+
+    def next(self) -> int | None:
+        if self.mode == "all":
+            return int(self.queue.pop(0)) if self.queue else None
+        if self.limit is not None and self.taken >= self.limit:
+            return None
+        if self._pos >= len(self._perm):
+            self._perm = self.rng.permutation(self.n) if self.shuffle else np.arange(self.n)
+            self._pos = 0
+        e = int(self._perm[self._pos])
+        self._pos += 1
+        self.taken += 1
+        return e
+
+
+class OVONVectorEnv(gym.vector.VectorEnv):
+    """Batched embedded-OVON env (see the module doc for semantics).
+
+    dataset: an EpisodeDataset (``.episodes`` list, ``.home(scene_id)``); num_envs: N; config: the
+    task/sensor settings; seed: env i uses seed + i; shuffle: training order; episodes_per_env:
+    "auto" | None | "all" | int; expert: default kind for :meth:`expert_action`; reward: a
+    :class:`~lanav.sim.metrics.RewardConfig` (or trainer-style options, see
+    :func:`reward_config_from`); autoreset: False keeps an ended env's final state until
+    :meth:`reset_env` (used by the single :class:`~lanav.sim.env.OVONEnv`).
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, dataset, num_envs: int, config: SimConfig = SimConfig(), seed: int = 0, shuffle: bool = True,
+                 episodes_per_env: Any = "auto", expert: str = "teacher", reward: Any = None,
+                 autoreset: bool = True):
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        if len(dataset.episodes) == 0:
+            raise ValueError(f"dataset {getattr(dataset, 'root', dataset)!r} has no episodes")
+        if expert not in EXPERT_KINDS:
+            raise ValueError(f"expert must be one of {EXPERT_KINDS}, got {expert!r}")
+        if episodes_per_env == "auto":
+            episodes_per_env = None if shuffle else "all"
+        if not (episodes_per_env is None or episodes_per_env == "all"
+                or (isinstance(episodes_per_env, (int, np.integer)) and episodes_per_env >= 0)):
+            raise ValueError(f"episodes_per_env must be 'auto', None, 'all' or an int >= 0, got {episodes_per_env!r}")
+        self.dataset = dataset
+        self.num_envs = int(num_envs)
+        self.config = config
+        self.seed_base = int(seed)
+        self.shuffle = bool(shuffle)
+        self.episodes_per_env = episodes_per_env
+        self.expert = expert
+        self.reward_config = reward_config_from(reward)
+        self.autoreset = bool(autoreset)
+        self.renderer = Renderer(config)
+        self.atlas = self.renderer.atlas
+        H, W = config.height, config.width
+        obs = {"rgb": spaces.Box(0, 255, (H, W, 3), np.uint8),
+               "goal": spaces.Text(max_length=GOAL_MAX_LENGTH, min_length=0, charset=GOAL_CHARSET),
+               "prev_action": spaces.Discrete(NUM_ACTIONS + 1, start=-1)}
+        if config.depth:
+            obs["depth"] = spaces.Box(0.0, np.inf, (H, W), np.float32)
+        self.single_observation_space = spaces.Dict(obs)
+        self.single_action_space = spaces.Discrete(NUM_ACTIONS)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        N = self.num_envs
+        self.x = np.zeros(N)
+        self.z = np.zeros(N)
+        self.heading = np.zeros(N)
+        self.tilt = np.zeros(N)
+        self.env_home = np.zeros(N, np.int64)
+        self.active = np.zeros(N, np.bool_)
+        self.needs_reset = np.zeros(N, np.bool_)     # autoreset=False: ended, waiting for reset_env
+        self.prev_action = np.zeros(N, np.int64)
+        self.d = np.full(N, np.inf)
+        self.d0 = np.full(N, np.inf)
+        self.path_length = np.zeros(N)
+        self.collisions = np.zeros(N, np.int64)
+        self.num_steps = np.zeros(N, np.int64)
+        self._collided = np.zeros(N, np.bool_)
+        self._moved = np.zeros(N)
+        self._episodes: list[Episode | None] = [None] * N
+        self._homes: list[Home | None] = [None] * N
+        self._fields: list[np.ndarray | None] = [None] * N
+        self._experts: list[dict] = [{} for _ in range(N)]
+        self._expert_cache: list[dict] = [{} for _ in range(N)]
+        self._streams: list[_EpisodeStream] = []
+        self._make_streams(self.seed_base)
+        self._started = False
+
+    # ------------------------------------------------------------------ episodes
+    def _make_streams(self, seed: int) -> None:
+        n = len(self.dataset.episodes)
+        self._streams = [_EpisodeStream(n, i, self.num_envs, seed, self.shuffle, self.episodes_per_env)
+                         for i in range(self.num_envs)]
+
+    def _start(self, i: int) -> None:
+        """Load env i's next episode (or idle it)."""
+        self._experts[i] = {}
+        self._expert_cache[i] = {}
+        self.needs_reset[i] = False
+        idx = self._streams[i].next()
+        if idx is None:
+            self.active[i] = False
+            self.prev_action[i] = 0
+            self._episodes[i] = None
+            self._fields[i] = None
+            return
+        ep = self.dataset.episodes[idx]
+        home = self.dataset.home(ep.scene_id)
+        x, z = float(ep.start_position[0]), float(ep.start_position[2])
+        if not is_free(home, x, z):
+            raise ValueError(f"episode {ep.episode_id!r} ({ep.scene_id}): start_position {list(ep.start_position)} "
+                             f"is off the navigable area of home {home.home_id!r}")
+        goal_targets(ep)  # ValueError naming the episode if no view point
+        field = experts_mod.goal_field(home, ep)
+        d0 = geodesic.sample_field(home, field, (x, z))
+        if not math.isfinite(d0):
+            raise ValueError(f"episode {ep.episode_id!r} ({ep.scene_id}): no goal view point is reachable from "
+                             f"start_position {list(ep.start_position)}")
+        self._episodes[i], self._homes[i], self._fields[i] = ep, home, field
+        self.env_home[i] = self.atlas.index(home)
+        self.x[i], self.z[i] = x, z
+        self.heading[i] = heading_from_quaternion(ep.start_rotation)
+        self.tilt[i] = 0.0
+        self.active[i] = True
+        self.prev_action[i] = -1
+        self.d[i] = self.d0[i] = d0
+        self.path_length[i] = 0.0
+        self.collisions[i] = 0
+        self.num_steps[i] = 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start a new episode in every env (seed: re-seed the streams, env i with seed + i; in
+        the finite modes the episode list starts over). Returns (obs, info)."""
+        if seed is not None:
+            self.seed_base = int(seed)
+        self._make_streams(self.seed_base)
+        for i in range(self.num_envs):
+            self._start(i)
+        self._started = True
+        return self._observe(), {"episode_id": np.array([e.episode_id if e else "" for e in self._episodes], object)}
+
+    def reset_env(self, i: int) -> None:
+        """Start env i's next episode (for ``autoreset=False``); observe with :meth:`observe`."""
+        self._start(int(i))
+
+    # ------------------------------------------------------------------ stepping
+    def _observe(self) -> dict[str, np.ndarray]:
+        out = self.renderer.render_arrays(self.env_home, self.x, self.z, self.heading, self.tilt, self.active)
+        if self.config.depth:
+            rgb, depth = out
+        else:
+            rgb, depth = out, None
+        obs = {"rgb": rgb,
+               "goal": np.array([e.object_category if e is not None else "" for e in self._episodes], dtype=object),
+               "prev_action": self.prev_action.copy()}
+        if depth is not None:
+            obs["depth"] = depth
+        return obs
+
+    def observe(self) -> dict[str, np.ndarray]:
+        """The current observation of every env (rendered now)."""
+        return self._observe()
+
+    def step(self, actions):
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        N = self.num_envs
+        a = check_actions(actions, N)
+        running = self.active & ~self.needs_reset
+        cfg = self.config
+        at = self.atlas
+        step_agents_flat(at.nav, at.off, at.nz, at.nx, at.cell, self.env_home, self.x, self.z, self.heading,
+                         self.tilt, a, float(cfg.forward_step), math.radians(cfg.turn_angle),
+                         math.radians(cfg.tilt_angle), math.radians(cfg.max_tilt), bool(cfg.allow_sliding), running,
+                         self._collided, self._moved)
+        d_prev = self.d.copy()
+        for i in np.flatnonzero(running):
+            self.d[i] = geodesic.sample_field(self._homes[i], self._fields[i], (self.x[i], self.z[i]))
+        stop = (a == STOP) & running
+        reward, success = update_batch(d_prev, self.d, self._moved, self._collided, stop, running, self.path_length,
+                                       self.collisions, self.num_steps, float(cfg.success_distance),
+                                       self.reward_config)
+        self.prev_action[running] = a[running]
+        truncated = running & ~stop & (self.num_steps >= cfg.max_steps)
+        terminated = stop
+        final = terminated | truncated
+        info: dict[str, Any] = {"_final": final}
+        info["success"] = np.where(final, success, 0.0)
+        info["spl"] = np.where(final, spl_batch(success, self.d0, self.path_length), 0.0)
+        info["soft_spl"] = np.where(final, soft_spl_batch(self.d, self.d0, self.path_length), 0.0)
+        info["distance_to_goal"] = np.where(final, self.d, 0.0)
+        info["collisions"] = np.where(final, self.collisions, 0).astype(np.float64)
+        info["num_steps"] = np.where(final, self.num_steps, 0).astype(np.float64)
+        info["path_length"] = np.where(final, self.path_length, 0.0)
+        info["geodesic_distance"] = np.where(final, self.d0, 0.0)
+        for k in INFO_STR_KEYS:
+            info[k] = np.array([""] * N, dtype=object)
+        for i in np.flatnonzero(final):
+            ep = self._episodes[i]
+            info["episode_id"][i], info["scene_id"][i], info["object_category"][i] = (
+                ep.episode_id, ep.scene_id, ep.object_category)
+        info["collided"] = self._collided.copy()
+        for i in np.flatnonzero(final):
+            if self.autoreset:
+                self._start(i)
+            else:
+                self.needs_reset[i] = True
+        return self._observe(), reward, terminated, truncated, info
+
+    # ------------------------------------------------------------------ experts and state
+    def expert_action(self, kind: str | None = None) -> np.ndarray:
+        """int64 [N]: the expert's action for every env's current state (0 for idle envs)."""
+        kind = self.expert if kind is None else kind
+        if kind not in EXPERT_KINDS:
+            raise ValueError(f"expert kind must be one of {EXPERT_KINDS}, got {kind!r}")
+        out = np.zeros(self.num_envs, np.int64)
+        for i in range(self.num_envs):
+            if not self.active[i] or self.needs_reset[i]:
+                continue
+            key = (kind, int(self.num_steps[i]))
+            cached = self._expert_cache[i].get(key)
+            if cached is None:
+                ex = self._experts[i].get(kind)
+                if ex is None:
+                    ex = experts_mod.make_expert(kind, self._homes[i], self._episodes[i], self.config)
+                    self._experts[i][kind] = ex
+                cached = int(ex.act(self._state(i)))
+                self._expert_cache[i] = {k: v for k, v in self._expert_cache[i].items() if k[1] == key[1]}
+                self._expert_cache[i][key] = cached
+            out[i] = cached
+        return out
+
+    def _state(self, i: int) -> AgentState:
+        return AgentState(float(self.x[i]), float(self.z[i]), float(self.heading[i]), float(self.tilt[i]))
+
+    def agent_states(self) -> list[AgentState]:
+        """Current pose of every env (idle envs: their last pose)."""
+        return [self._state(i) for i in range(self.num_envs)]
+
+    def current_episodes(self) -> list[Episode]:
+        """Current episode of every env (idle envs: a placeholder with empty ids)."""
+        return [e if e is not None else _idle_episode() for e in self._episodes]
+
+    def homes(self) -> list[Home | None]:
+        """Current home of every env (idle envs: their last home, or None)."""
+        return list(self._homes)
+
+    @property
+    def num_remaining(self) -> float:
+        """Episodes not yet finished (running + queued); inf in the endless training mode."""
+        return float(np.sum(self.active)) + float(sum(s.remaining() for s in self._streams))
+
+    @property
+    def done(self) -> bool:
+        """True when every env idles (finite modes)."""
+        return self._started and not bool(np.any(self.active))
+
+    def close_extras(self, **kwargs) -> None:
+        self._experts = [{} for _ in range(self.num_envs)]
+
+
+__all__ = ["OVONVectorEnv", "reward_config_from", "GOAL_CHARSET"]
