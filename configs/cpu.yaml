@@ -49,4 +49,4 @@ checkpoint:
 stages: [dagger, ppo]
 out_dir: runs/cpu
 bf16: false
-num_threads: 2
+num_threads: 1                 # tiny ops: a second intra-op thread costs more than it gives (and the sim needs a core)
