@@ -42,7 +42,7 @@ PARAMS = StyleParams(
     door_width=(0.85, 1.0),
     open_fraction=(0.4, 0.6),
     furniture=FURNITURE,
-    furniture_density=0.09,
+    furniture_density=0.13,
     wall_colours={
         "default": ((0.82, 0.78, 0.70), (0.75, 0.74, 0.72), (0.86, 0.84, 0.80), (0.70, 0.66, 0.58)),
         "bathroom": ((0.80, 0.84, 0.86), (0.88, 0.88, 0.86)),
@@ -67,8 +67,8 @@ PARAMS = StyleParams(
 
 def layout(rng: np.random.Generator) -> Layout:
     """Corridor-spine apartment; see the module docstring. Metres, origin at the top-left."""
-    cw = float(rng.uniform(1.3, 1.8))               # corridor width
-    length = float(rng.uniform(13.0, 21.0))         # corridor length
+    cw = float(rng.uniform(1.4, 1.8))               # corridor width
+    length = float(rng.uniform(12.0, 19.0))         # corridor length
 
     def strip() -> list[tuple[float, float, float]]:
         out, x = [], 0.0

@@ -39,7 +39,7 @@ PARAMS = StyleParams(
     door_width=(1.0, 1.4),
     open_fraction=(0.7, 1.0),
     furniture=FURNITURE,
-    furniture_density=0.035,
+    furniture_density=0.03,
     wall_colours={
         "default": ((0.95, 0.95, 0.93), (0.60, 0.80, 0.78), (0.92, 0.62, 0.52), (0.55, 0.70, 0.90),
                     (0.95, 0.85, 0.45)),
