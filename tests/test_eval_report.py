@@ -1,0 +1,59 @@
+"""Efficiency sweep, context-scaling plot/table, markdown tables and the HTML renderer."""
+
+import pytest
+
+from lanav.eval import paper_numbers as paper
+from lanav.eval.context_scaling import context_table, plot_context_scaling
+from lanav.eval.efficiency import cost_sweep, efficiency_table, plot_efficiency
+from lanav.eval.metrics import Summary, mean_std
+from lanav.eval.report import markdown_to_html
+from lanav.eval.tables import ablation_table, hssd_table, markdown_table
+
+
+def test_cost_sweep_shapes_and_paper_column(tmp_path):
+    rows = cost_sweep(("transformer", "wsla"), ls=(100, 1000), d_model=64, n_layers=2)
+    by = {(r.backbone, r.l): r for r in rows}
+    assert set(by) == {("transformer[kv_cache]", 100), ("transformer[kv_cache]", 1000), ("transformer[recompute]", 100),
+                       ("transformer[recompute]", 1000), ("wsla", 100), ("wsla", 1000)}
+    # recompute grows at least linearly with l and costs far more than the KV cache; WSLA does not depend on l
+    assert by[("transformer[recompute]", 1000)].gflops > 9 * by[("transformer[recompute]", 100)].gflops
+    for l in (100, 1000):
+        assert by[("transformer[kv_cache]", l)].gflops < by[("transformer[recompute]", l)].gflops / 10
+    assert by[("wsla", 1000)].gflops == by[("wsla", 100)].gflops
+    assert by[("transformer[recompute]", 100)].paper_gflops == 3.52 and by[("transformer[kv_cache]", 100)].paper_gflops is None
+    t = efficiency_table(rows, ls_shown=(100, 1000))
+    assert "42.53" in t and "0.048" in t
+    assert "42.53" not in efficiency_table(rows, ls_shown=(100, 1000), with_paper=False)
+    assert plot_efficiency(rows, tmp_path / "e.png").stat().st_size > 1000
+
+
+def test_context_outputs(tmp_path):
+    curves = {"wsla": {32: {8: 10.0, 64: 12.0}, 64: {8: 11.0, 64: 15.0}}}
+    t = context_table(curves)
+    assert "l_test=64" in t and "15.0" in t
+    assert plot_context_scaling(curves, tmp_path / "c.png").stat().st_size > 1000
+
+
+def test_tables_and_html():
+    with pytest.raises(ValueError, match="cells"):
+        markdown_table(["a", "b"], [["1"]])
+    abl = ablation_table({"none": mean_std([30.0, 32.0]), "learned": mean_std([40.0])})
+    assert "31.0 ± 1.4" in abl and "34.6" in abl and "36.4" in abl
+    s = Summary(10, 20.0, 5.0, 7.0, 1.0, 100.0)
+    h = hssd_table({"zero_shot": {"wsla": s}})
+    assert "29.17" in h and "20.00" in h
+    html = markdown_to_html("# T\n\n| a | b |\n|---|---|\n| 1 | ![x](x.png) |\n\ntext [l](u)")
+    assert "<table>" in html and "<img alt='x' src='x.png'>" in html and "<a href='u'>l</a>" in html
+    assert html.count("<tr>") == 2
+
+
+def test_paper_numbers_consistent():
+    # Avg is the mean SR over the three splits, up to the paper's rounding
+    for name, row in paper.TABLE1.items():
+        if row["avg"] is None:
+            continue
+        m = (row["val_seen"][0] + row["val_seen_synonyms"][0] + row["val_unseen"][0]) / 3
+        assert abs(m - row["avg"][0]) < 0.11, name
+    for b, d in paper.DISTANCE.items():
+        assert d["delta"][0] == pytest.approx(d["wsla"][0] - d["transformer"][0], abs=0.011)
+    assert paper.WSLA_ABLATION["learned"] == paper.TABLE1["wsla"]["avg"][0]
