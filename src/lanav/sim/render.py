@@ -52,6 +52,7 @@ UNDER_SHADE = 0.6              # undersides of raised solids
 CEILING_RGB = (0.92, 0.92, 0.90)
 VOID_RGB = (0.0, 0.0, 0.0)
 MAX_DEPTH = 50.0               # depth written for void pixels
+FAN_PITCH = 0.5                # tilted cameras: fan spacing / centre pixel pitch (azimuth error <= 1/4 px)
 
 
 # ============================================================================ camera tables
@@ -106,7 +107,7 @@ def camera_table(width: int, height: int, hfov_deg: float, tilt: float) -> Camer
         fan_alpha = np.arctan(xc)
         fan_of = np.broadcast_to(np.arange(width), (height, width))
     else:
-        step = math.atan(1.0 / f)                     # the centre pixel's angular pitch
+        step = FAN_PITCH * math.atan(1.0 / f)         # a fraction of the centre pixel's angular pitch
         a0, a1 = float(alpha.min()), float(alpha.max())
         nf = max(1, int(math.ceil((a1 - a0) / step)) + 1)
         fan_alpha = np.linspace(a0, a1, nf) if nf > 1 else np.array([0.5 * (a0 + a1)])
