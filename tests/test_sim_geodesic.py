@@ -243,3 +243,14 @@ def test_next_waypoint_follows_the_field(homes):
             assert np.linalg.norm(p - t) < 1e-9, "follower did not reach the target"
             assert length <= d0 * 1.02 + 0.2
             assert length >= d0 * 0.97 - 0.2
+
+
+def test_distance_field_keeps_targets_through_pickle_and_views():
+    import pickle
+
+    home = _open_home(30)
+    f = G.distance_field(home, [[1.0, 1.2], [2.0, 2.0]])
+    g = pickle.loads(pickle.dumps(f))
+    assert isinstance(g, G.DistanceField) and np.array_equal(g.targets, f.targets)
+    assert np.array_equal(np.asarray(g), np.asarray(f)) and g.dtype == np.float32
+    assert G.sample_field(home, g, (1.3, 1.2)) == pytest.approx(0.3, abs=1e-9)   # exact near a target

@@ -44,6 +44,15 @@ class DistanceField(np.ndarray):
     def __array_finalize__(self, obj) -> None:  # keeps .targets through views and copies
         self.targets = getattr(obj, "targets", np.zeros((0, 2), np.float64))
 
+    def __reduce__(self):                        # keeps .targets through pickling (worker processes)
+        fn, args, state = super().__reduce__()
+        return fn, args, (state, self.targets)
+
+    def __setstate__(self, state) -> None:
+        base, targets = state
+        super().__setstate__(base)
+        self.targets = targets
+
 
 # ----------------------------------------------------------------------------- neighbourhood
 def _segment_cells(di: int, dj: int) -> list[tuple[int, int]]:
