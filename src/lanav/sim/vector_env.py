@@ -22,7 +22,8 @@ Episode order (``episodes_per_env``):
 
 * ``"auto"`` (default): ``None`` if ``shuffle`` else ``"all"``;
 * ``None``: training — env ``i`` walks the dataset forever, reshuffled every pass (if ``shuffle``)
-  with ``numpy.random.default_rng(seed + i)``;
+  with ``numpy.random.default_rng(seed + i)``; unshuffled, env ``i`` starts at episode ``i * E // N``
+  and cycles in dataset order;
 * ``"all"``: evaluation — every dataset episode runs exactly once, dealt round-robin to the envs
   (env ``i`` gets episodes ``i, i+N, ...``, in dataset order or shuffled once if ``shuffle``);
 * an int ``k``: env ``i`` runs the first ``k`` episodes of its training stream.
@@ -31,7 +32,7 @@ In the finite modes an env whose share is done *idles*: it ignores its actions, 
 frames, an empty goal and ``prev_action`` 0, never reports another final, and ``active[i]`` is False.
 ``num_remaining`` counts the episodes not yet finished (running or queued), ``done`` is True when
 every env idles. Seeds: env ``i`` of ``OVONVectorEnv(..., seed=s)`` behaves exactly as
-``OVONEnv(..., seed=s + i)`` (same episodes, same frames, same metrics).
+``OVONEnv(..., seed=s + i)`` (same episodes, same frames, same metrics; with ``shuffle=True``).
 
 Experts: :meth:`expert_action` returns the ``"teacher"`` (OVON's frontier teacher) or ``"oracle"``
 action of every env for its current state (lanav.sim.experts, one stateful expert per episode,
@@ -105,6 +106,8 @@ class _EpisodeStream:
             self.taken = 0
             self._perm = np.zeros(0, np.int64)
             self._pos = 0
+            # unshuffled: env i starts i/N of the way through the dataset (so envs do not run in lockstep)
+            self._offset = 0 if shuffle else (env_index * n_total) // num_envs
 
     def remaining(self) -> float:
         if self.mode == "all":
@@ -119,7 +122,7 @@ class _EpisodeStream:
         if self.limit is not None and self.taken >= self.limit:
             return None
         if self._pos >= len(self._perm):
-            self._perm = self.rng.permutation(self.n) if self.shuffle else np.arange(self.n)
+            self._perm = self.rng.permutation(self.n) if self.shuffle else np.roll(np.arange(self.n), -self._offset)
             self._pos = 0
         e = int(self._perm[self._pos])
         self._pos += 1

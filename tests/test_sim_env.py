@@ -1,0 +1,168 @@
+"""OVONVectorEnv / OVONEnv: vector == N single envs frame by frame, same-step auto-reset, eval mode
+(each episode once, then idle), spaces, experts, bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from lanav.sim.env import OVONEnv
+from lanav.sim.types import MOVE_FORWARD, STOP, TURN_LEFT, SimConfig
+from lanav.sim.vector_env import OVONVectorEnv, reward_config_from
+
+from test_sim_render_helpers import corridor_dataset, rooms_dataset
+
+CFG = SimConfig(width=32, height=24, max_steps=40)
+FLOAT_KEYS = ("success", "spl", "soft_spl", "distance_to_goal", "collisions", "num_steps", "path_length",
+              "geodesic_distance")
+
+
+def _actions(rng, n):
+    # mostly moves and turns, some looks, occasional stops (so episodes end and auto-reset)
+    return rng.choice(6, size=n, p=[0.05, 0.45, 0.2, 0.2, 0.05, 0.05]).astype(np.int64)
+
+
+def test_vector_env_equals_single_envs_frame_by_frame():
+    ds = rooms_dataset(10, seed=0)
+    N, seed = 3, 7
+    venv = OVONVectorEnv(ds, N, CFG, seed=seed, shuffle=True)
+    singles = [OVONEnv(ds, CFG, seed=seed + i, shuffle=True) for i in range(N)]
+    vobs, _ = venv.reset()
+    sobs = [e.reset()[0] for e in singles]
+    rng = np.random.default_rng(0)
+    finals = 0
+    for t in range(120):
+        for i in range(N):
+            np.testing.assert_array_equal(vobs["rgb"][i], sobs[i]["rgb"], err_msg=f"step {t} env {i}")
+            assert vobs["goal"][i] == sobs[i]["goal"] and vobs["prev_action"][i] == sobs[i]["prev_action"]
+        a = _actions(rng, N)
+        vobs, vr, vterm, vtrunc, vinfo = venv.step(a)
+        for i in range(N):
+            o, r, term, trunc, info = singles[i].step(int(a[i]))
+            assert vr[i] == pytest.approx(r, abs=1e-6) and vterm[i] == term and vtrunc[i] == trunc
+            assert bool(vinfo["_final"][i]) == (term or trunc)
+            if term or trunc:
+                finals += 1
+                for k in FLOAT_KEYS:
+                    assert vinfo[k][i] == pytest.approx(info[k]), k
+                assert vinfo["episode_id"][i] == info["episode_id"]
+                o, _ = singles[i].reset()       # the vector env already returned this first obs
+            sobs[i] = o
+    assert finals >= 3
+
+
+def test_same_step_auto_reset_semantics():
+    ds = corridor_dataset(goal_z=3.5, starts=((0.6, 5.5), (0.6, 5.0)), n_episodes=2)
+    env = OVONVectorEnv(ds, 2, CFG, seed=0, shuffle=False, episodes_per_env=None)
+    obs, _ = env.reset()
+    assert obs["prev_action"].tolist() == [-1, -1]
+    assert env.current_episodes()[0].episode_id == "0" and env.current_episodes()[1].episode_id == "1"
+    obs, r, term, trunc, info = env.step(np.array([STOP, MOVE_FORWARD]))
+    assert info["_final"].tolist() == [True, False] and term.tolist() == [True, False] and not trunc.any()
+    assert info["num_steps"][0] == 1 and info["success"][0] == 0.0 and info["episode_id"][0] == "0"
+    assert info["geodesic_distance"][0] == pytest.approx(2.0, abs=0.05)
+    # env 0 already shows its next episode's first frame, env 1 continues
+    assert obs["prev_action"].tolist() == [-1, MOVE_FORWARD]
+    assert env.agent_states()[0].z == pytest.approx(5.0 if env.current_episodes()[0].episode_id == "1" else 5.5)
+    # truncation at max_steps with the same-step reset
+    env2 = OVONVectorEnv(ds, 1, dataclasses.replace(CFG, max_steps=3), seed=0, shuffle=False, episodes_per_env=None)
+    env2.reset()
+    for k in range(3):
+        obs, r, term, trunc, info = env2.step(np.array([TURN_LEFT]))
+    assert trunc[0] and not term[0] and info["_final"][0] and info["num_steps"][0] == 3
+    assert obs["prev_action"][0] == -1
+
+
+def test_eval_mode_runs_each_episode_once_then_idles():
+    ds = rooms_dataset(8, seed=1)
+    env = OVONVectorEnv(ds, 3, CFG, seed=0, shuffle=False)      # "auto" + no shuffle: each episode once
+    obs, _ = env.reset()
+    assert env.num_remaining == 8
+    seen = []
+    for _ in range(400):
+        if env.done:
+            break
+        obs, r, term, trunc, info = env.step(env.expert_action("oracle"))
+        seen += [info["episode_id"][i] for i in np.flatnonzero(info["_final"])]
+        idle = ~env.active
+        assert np.all(obs["rgb"][idle] == 0) and np.all(obs["goal"][idle] == "")
+        assert env.num_remaining == 8 - len(seen)
+    assert env.done and sorted(seen) == sorted(e.episode_id for e in ds.episodes)
+    # idle envs ignore their actions and never report another final
+    obs, r, term, trunc, info = env.step(np.full(3, MOVE_FORWARD))
+    assert not info["_final"].any() and not term.any() and np.all(r == 0)
+    # round-robin deal: env i got episodes i, i+3, ...
+    env.reset()
+    assert [e.episode_id for e in env.current_episodes()] == [ds.episodes[i].episode_id for i in range(3)]
+
+
+def test_oracle_solves_and_teacher_acts():
+    ds = rooms_dataset(6, seed=2)
+    env = OVONVectorEnv(ds, 2, SimConfig(width=16, height=16), seed=0, shuffle=False)
+    env.reset()
+    succ = []
+    for _ in range(600):
+        if env.done:
+            break
+        _, _, _, _, info = env.step(env.expert_action("oracle"))
+        succ += [info["success"][i] for i in np.flatnonzero(info["_final"])]
+    assert len(succ) == 6 and np.mean(succ) == 1.0
+    env.reset()
+    for _ in range(20):
+        a = env.expert_action("teacher")
+        assert a.dtype == np.int64 and np.all((a >= 0) & (a <= 3))      # never looks up or down
+        np.testing.assert_array_equal(a, env.expert_action())             # cached within a step
+        env.step(a)
+    with pytest.raises(ValueError):
+        env.expert_action("random")
+
+
+def test_spaces_depth_and_obs_types():
+    ds = corridor_dataset()
+    cfg = SimConfig(width=20, height=12, depth=True)
+    env = OVONVectorEnv(ds, 2, cfg, seed=0)
+    obs, _ = env.reset()
+    assert obs["rgb"].shape == (2, 12, 20, 3) and obs["rgb"].dtype == np.uint8
+    assert obs["depth"].shape == (2, 12, 20) and obs["depth"].dtype == np.float32 and np.all(obs["depth"] > 0)
+    assert obs["prev_action"].dtype == np.int64
+    assert env.single_action_space.n == 6 and env.action_space.shape == (2,)
+    so = env.single_observation_space
+    assert so["rgb"].contains(obs["rgb"][0]) and so["prev_action"].contains(int(obs["prev_action"][0]))
+    assert so["goal"].contains(str(obs["goal"][0])) and so["depth"].contains(obs["depth"][0])
+    single = OVONEnv(ds, cfg)
+    o, _ = single.reset()
+    assert single.observation_space["rgb"].contains(o["rgb"]) and isinstance(o["goal"], str)
+
+
+def test_invalid_actions_and_bad_episodes():
+    ds = corridor_dataset()
+    env = OVONVectorEnv(ds, 2, CFG)
+    env.reset()
+    for bad in ([0, 6], [-1, 0], [0.5, 1], [1, 2, 3]):
+        with pytest.raises(ValueError):
+            env.step(np.array(bad))
+    single = OVONEnv(ds, CFG)
+    single.reset()
+    with pytest.raises(ValueError):
+        single.step(7)
+    off = corridor_dataset(starts=((0.05, 5.5),))          # inside the side wall
+    with pytest.raises(ValueError, match="episode '0'.*navigable"):
+        OVONVectorEnv(off, 1, CFG).reset()
+    no_vp = corridor_dataset()
+    no_vp.episodes[0].goals[0].view_points.clear()
+    with pytest.raises(ValueError, match="'0'.*view point"):
+        OVONVectorEnv(no_vp, 1, CFG).reset()
+    with pytest.raises(ValueError):
+        OVONVectorEnv(ds, 0, CFG)
+    with pytest.raises(ValueError):
+        OVONVectorEnv(ds, 1, CFG, episodes_per_env="sometimes")
+
+
+def test_reward_options_from_trainer_style_config():
+    opts = type("R", (), dict(kind="ovon_finetune", slack=-1e-3, success=5.0, collision=-0.003, distance_coef=1.0))()
+    r = reward_config_from(opts)
+    assert r.success_reward == 5.0 and r.collision_reward == -0.003 and r.distance_reward_scale == 0.0
+    opts.kind = "distance"
+    assert reward_config_from(opts).distance_reward_scale == 1.0
