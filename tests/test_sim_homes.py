@@ -208,3 +208,14 @@ def test_home_from_cells_and_cell_helpers():
     assert h.to_cell(*h.to_world(3, 4)) == (3, 4)
     assert not h.navigable[:, 5:8].any() and h.navigable[5, 3]
     assert math.isclose(h.agent_radius, 0.18)
+
+
+@pytest.mark.parametrize("style", STYLES)
+@pytest.mark.parametrize("cell,radius", [(0.05, 0.17), (0.2, 0.3)])
+def test_other_cell_sizes_and_radii(style, cell, radius):
+    h = generate_home(style, 1, _specs(), agent_radius=radius, cell_size=cell)
+    assert h.cell_size == cell and h.agent_radius == radius
+    assert label_components(h.navigable)[1] == 1
+    assert np.array_equal(h.navigable, navigable_mask(h.cells, radius, cell))
+    assert all(((h.room_map == k) & h.navigable).any() for k in range(len(h.rooms)))
+    assert h.generation_info["objects_placed"] >= h.generation_info["objects_requested"] - 2

@@ -21,7 +21,7 @@ import numpy as np
 
 from lanav.sim.homes import default as _default
 from lanav.sim.homes import hssd as _hssd
-from lanav.sim.homes.builder import Canvas
+from lanav.sim.homes.builder import Canvas, min_door_cells
 from lanav.sim.homes.furnish import place_furniture, place_objects
 from lanav.sim.types import Appearance, Home
 
@@ -66,8 +66,9 @@ def _build(style: str, seed: int, objects: Sequence[ObjectSpec], agent_radius: f
     else:
         params = _hssd.PARAMS
         t = max(1, round(params.wall_thickness / cell_size)) * cell_size
-        # a door needs its width (2 r + 4 cells) plus wall stubs (t + 1 cell each side) and rounding slack
-        lay = _hssd.layout(rng, min_shared=2 * agent_radius + 4 * cell_size + 2 * (t + cell_size) + 2 * cell_size)
+        # a door needs its width plus the wall stubs (t + 2 cells in all) and slack for rounding
+        door = min_door_cells(agent_radius, cell_size) * cell_size
+        lay = _hssd.layout(rng, min_shared=door + t + 4 * cell_size)
     cv = Canvas(lay, params, cell_size, agent_radius, rng)
     cv.compute_navigable()
     home_id = f"{style}_{int(seed)}"

@@ -32,6 +32,13 @@ from lanav.sim.types import FLOOR, FURNITURE, OBJECT, OUTSIDE, WALL, Home, Objec
 MIN_VIEW_CELLS = 6   # navigable cells within 1 m a goal object must keep (somewhere to view it from)
 
 
+def min_door_cells(agent_radius: float, cell_size: float) -> int:
+    """Narrowest door (cells) the generator carves: at least two navigable cells across (the
+    erosion takes floor(r/c + 1/2) cells at each jamb) and at least 2 r + 0.3 m wide."""
+    return max(2 * int(math.floor(agent_radius / cell_size + 0.5)) + 2,
+               int(math.ceil((2 * agent_radius + 0.3) / cell_size - 1e-9)))
+
+
 # ----------------------------------------------------------------------------- descriptions
 @dataclass(frozen=True)
 class FurnitureKind:
@@ -269,11 +276,11 @@ class Canvas:
         return None
 
     def min_door_cells(self) -> int:
-        return int(math.ceil(2 * self.r / self.c)) + 4
+        return min_door_cells(self.r, self.c)
 
     def can_connect(self, a: int, b: int) -> bool:
         e = self.shared_edge(a, b)
-        return e is not None and (e[3] - e[2]) - 2 * (self.t + 1) >= self.min_door_cells()
+        return e is not None and (e[3] - e[2]) - self.t - 2 >= self.min_door_cells()
 
     def connect(self, a: int, b: int, kind: str = "door") -> None:
         """Carve a door ("door") or a wide opening ("open") through the wall between a and b."""
@@ -281,7 +288,8 @@ class Canvas:
         if e is None:
             raise ValueError(f"rooms {a} ({self.kinds[a]}) and {b} ({self.kinds[b]}) share no wall")
         orient, line, lo, hi, side = e
-        lo_ok, hi_ok = lo + self.t + 1, hi - self.t - 1
+        # keep a one-cell stub beside the perpendicular walls (whose bands cover [lo - ta, lo + tb))
+        lo_ok, hi_ok = lo + self.tb + 1, hi - self.ta - 1
         avail = hi_ok - lo_ok
         need = self.min_door_cells()
         if avail < need:
