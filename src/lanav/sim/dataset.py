@@ -29,6 +29,7 @@ first built (``home()``), or for all scenes with ``validate_geometry=True`` / :m
 from __future__ import annotations
 
 import contextlib
+import copy
 import gzip
 import hashlib
 import json
@@ -408,6 +409,23 @@ class EpisodeDataset:
             check_episode_geometry(home, e, self._file_of[scene_id])
         self._homes[scene_id] = home
         return home
+
+    def subset(self, n: int) -> "EpisodeDataset":
+        """A view with at most ``n`` episodes spread evenly over the scenes (round robin over scenes,
+        each scene's episodes in file order); shares this dataset's home cache."""
+        if n < 0:
+            raise ValueError(f"subset size must be >= 0, got {n}")
+        queues = [list(v) for v in self._by_scene.values()]
+        picked: list[Episode] = []
+        k = 0
+        while len(picked) < min(n, len(self.episodes)):
+            for q in queues:
+                if k < len(q) and len(picked) < n:
+                    picked.append(q[k])
+            k += 1
+        view = copy.copy(self)
+        view.episodes = picked
+        return view
 
     def check_geometry(self) -> None:
         """Build every home and check every episode against it (DatasetError on the first problem)."""

@@ -29,9 +29,10 @@ they detect collisions from a forward move that left the agent in place.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections import OrderedDict
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
@@ -256,13 +257,19 @@ class FrontierTeacher(_Follower):
         self.replans = 0
         self._since_progress = 0
         self._best_to_target = math.inf
+        self._known: Home | None = None
 
     @property
     def mode(self) -> str:
         return "beeline" if self.beeline else "explore"
 
     def _known_home(self) -> Home:
-        return replace(self.home, navigable=self.home.navigable & self.seen)
+        """The home with only the seen navigable cells navigable (rebuilt once per act)."""
+        if self._known is None:
+            known = copy.copy(self.home)   # shallow: shares every array but the mask
+            known.navigable = self.home.navigable & self.seen
+            self._known = known
+        return self._known
 
     def _plan(self, state: AgentState) -> bool:
         """Pick the nearest reachable frontier (geodesic over the known map). False if none."""
@@ -314,6 +321,7 @@ class FrontierTeacher(_Follower):
         if cached is not None:
             return cached
         e = self.expert
+        self._known = None
         _reveal(self.seen, self.home.cells, state.x, state.z, state.heading, math.radians(e.fov), e.visibility,
                 e.near_reveal, self.home.cell_size)
         d_goal = sample_field(self.home, self.goal, (state.x, state.z))
