@@ -11,12 +11,10 @@ Chunked form (chunk C; N chunks; per chunk, all chunks at once in batched matmul
     l_j = [seg_j == seg_last] (token reaches the leaving state); c = [no start in chunk].
     D_ij = exp(G_i - G_j) for j <= i and M_ij, else 0 (masked in log space before exp: no inf).
     A = strict_lower(diag(beta) K K^T * D);  (I + A) [U | W] = [beta V | beta K exp(G) f]   (UT transform)
-    P = (Q K^T) * D;  Q_eff = Q exp(G) f - P W;  Kd = K exp(G_last - G) l
-    Trans = c exp(G_last) I - Kd^T W   (K x K);   Inj = Kd^T U   (K x V)
-Then the only sequential part, one matmul per chunk:
-    S_{n+1} = Trans_n S_n + Inj_n
-and O = Q_eff S_n + P U for every chunk at once. (Exactly the recurrence: V' = U - W S, O = Q exp(G) f S + P V',
-S' = c exp(G_last) S + Kd^T V', with V' substituted.) T is padded to a multiple of C with beta = 0,
+    P = (Q K^T) * D;  Kd = K exp(G_last - G) l
+Then the only sequential part, two matmuls per chunk (S_n = state entering chunk n):
+    V'_n = U_n - W_n S_n;   S_{n+1} = c exp(G_last) S_n + Kd_n^T V'_n
+and, for every chunk at once after the loop, O = (Q exp(G) f) S_n + P V'_n. T is padded to a multiple of C with beta = 0,
 g = 0, k = q = v = 0 (padding changes nothing). Gates, decays and the state are computed in float32
 (float64 stays float64); the output is cast back to the input dtype.
 
@@ -29,6 +27,7 @@ import torch
 from torch import Tensor
 
 from lanav.ops import backend
+from lanav.ops.tri_inverse import unit_lower_inverse
 from lanav.ops.checks import check_gate, check_qkv, check_state
 from lanav.ops.segments import (ChunkSegments, check_cu_seqlens, check_episode_start, chunk_segments, pack_cu_seqlens,
                                 pad_time, unpack_cu_seqlens)
@@ -128,34 +127,33 @@ def _chunk_torch(q, k, v, g, beta, scale, initial_state, episode_start, chunk_si
     eG = torch.exp(G)
     eG_f = eG if seg is None else eG * seg.first.unsqueeze(1)
     rhs = torch.cat([bc.unsqueeze(-1) * vc, (bc * eG_f).unsqueeze(-1) * kc], dim=-1)
-    UW = torch.linalg.solve_triangular(A, rhs, upper=False, unitriangular=True)
+    UW = unit_lower_inverse(A) @ rhs  # (I + A)^-1 [beta V | beta K exp(G) f]
     U, W = UW[..., :V], UW[..., V:]
 
-    P = (qc @ kc.transpose(-1, -2)) * D
-    Q_eff = qc * eG_f.unsqueeze(-1) - P @ W  # [B, H, N, C, K]
-    PU = P @ U  # [B, H, N, C, V]
+    P = (qc @ kc.transpose(-1, -2)) * D  # [B, H, N, C, C]
+    Qg = qc * eG_f.unsqueeze(-1)  # queries that read the entering state
     G_last = G[..., -1:]
     kd_w = torch.exp(G_last - G)
     if seg is not None:
         kd_w = kd_w * seg.last.unsqueeze(1)
-    Kd = kc * kd_w.unsqueeze(-1)
-    carry = torch.exp(G_last.squeeze(-1))  # [B, H, N]
+    Kd_t = (kc * kd_w.unsqueeze(-1)).transpose(-1, -2)  # [B, H, N, K, C]: keys that reach the leaving state
+    carry = torch.exp(G_last)  # [B, H, N, 1]
     if seg is not None:
-        carry = carry * seg.carry.unsqueeze(1)
-    eye = torch.eye(K, dtype=dt, device=q.device)
-    Kd_t = Kd.transpose(-1, -2)
-    trans = carry[..., None, None] * eye - Kd_t @ W  # [B, H, N, K, K]
-    inj = Kd_t @ U  # [B, H, N, K, V]
+        carry = carry * seg.carry.unsqueeze(1).unsqueeze(-1)
 
     S = (torch.zeros(B, H, K, V, dtype=dt, device=q.device) if initial_state is None
          else initial_state.to(device=q.device, dtype=dt))
-    entering = []
-    for n in range(N):  # the only sequential part: one K x K by K x V matmul per chunk
-        entering.append(S)
-        S = torch.baddbmm(inj[:, :, n].reshape(B * H, K, V), trans[:, :, n].reshape(B * H, K, K),
-                          S.reshape(B * H, K, V)).view(B, H, K, V)
-    S_in = torch.stack(entering, dim=2)  # [B, H, N, K, V]
-    o = Q_eff @ S_in + PU  # [B, H, N, C, V]
+    # Chunk-major, contiguous per-chunk slices: no strided copies in the loop, and unbind's backward is
+    # one stack (indexing a chunk out of [B, H, N, ...] would allocate a full-size zero gradient per chunk).
+    per_chunk = lambda x: x.movedim(2, 0).contiguous().unbind(0)  # noqa: E731
+    U_n, W_n, Kd_n, carry_n = per_chunk(U), per_chunk(W), per_chunk(Kd_t), per_chunk(carry.unsqueeze(-1))
+    states, v_new = [], []
+    for n in range(N):  # the only sequential part: two matmuls per chunk
+        states.append(S)
+        vn = U_n[n] - W_n[n] @ S  # V' [B, H, C, V]
+        v_new.append(vn)
+        S = carry_n[n] * S + Kd_n[n] @ vn
+    o = Qg @ torch.stack(states, dim=2) + P @ torch.stack(v_new, dim=2)  # [B, H, N, C, V], all chunks at once
     o = o.permute(0, 2, 3, 1, 4).reshape(B, N * C, H, V)[:, :T]
     return o.to(out_dtype), S
 
