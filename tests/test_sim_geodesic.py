@@ -215,6 +215,10 @@ def test_geodesic_at_least_euclidean_on_homes(homes):
             c = np.stack([(jj[ks] + 0.5) * home.cell_size, (ii[ks] + 0.5) * home.cell_size], 1)
             e = np.linalg.norm(c - np.array(t), axis=1)
             assert np.all(np.asarray(f)[ii[ks], jj[ks]] >= e - 1e-5)
+            # continuous points (anywhere in navigable cells) too
+            for k in ks[:10]:
+                p = np.array(home.to_world(ii[k], jj[k])) + rng.uniform(-0.05, 0.05, 2)
+                assert G.sample_field(home, f, p) >= np.linalg.norm(p - np.array(t)) - 1e-6
             # symmetric up to grid error
             for k in ks[:3]:
                 p = home.to_world(ii[k], jj[k])

@@ -344,19 +344,28 @@ def _sample(nav, cells, object_index, field, targets, cell, x, z, exact_radius):
                 best = d
     i0 = int(math.floor(z / cell))
     j0 = int(math.floor(x / cell))
-    for i in range(max(0, i0 - 2), min(nz, i0 + 3)):
-        for j in range(max(0, j0 - 2), min(nx, j0 + 3)):
-            f = field[i, j]
-            if not nav[i, j] or not f < best:
-                continue
-            cx = (j + 0.5) * cell
-            cz = (i + 0.5) * cell
-            d = f + math.sqrt((cx - x) ** 2 + (cz - z) ** 2)
-            if d < best:
-                # a short hop: only solids block it (the start may sit in a non-navigable cell
-                # that the agent's disc still fits in)
-                if _free_mask_segment(cells, object_index, -1, x, z, cx, cz, cell):
-                    best = d
+    # short hops to the 5x5 block: straight over navigable cells when any such hop exists; else
+    # (a start in a non-navigable cell that the agent's disc still fits in) hops avoiding solids
+    for strict in (True, False):
+        found = False
+        for i in range(max(0, i0 - 2), min(nz, i0 + 3)):
+            for j in range(max(0, j0 - 2), min(nx, j0 + 3)):
+                f = field[i, j]
+                if not nav[i, j] or not f < np.inf:
+                    continue
+                cx = (j + 0.5) * cell
+                cz = (i + 0.5) * cell
+                if strict:
+                    ok = _segment_clear(nav, x, z, cx, cz, cell, True)
+                else:
+                    ok = _free_mask_segment(cells, object_index, -1, x, z, cx, cz, cell)
+                if ok:
+                    found = True
+                    d = f + math.sqrt((cx - x) ** 2 + (cz - z) ** 2)
+                    if d < best:
+                        best = d
+        if found:
+            break
     return best
 
 
@@ -485,7 +494,8 @@ def distance_field(home: Home, targets_xz: np.ndarray, neighbourhood_radius: int
 
 def sample_field(home: Home, field: np.ndarray, xz) -> float:
     """The field's distance at a continuous point (x, z): the minimum of field[q] + |p - centre(q)|
-    over navigable cells q in the 5x5 block around p reachable in a straight hop, and, for a
+    over navigable cells q in the 5x5 block around p reachable in a straight navigable hop (hops
+    that only avoid solids if p's cell is not navigable and no such hop exists), and, for a
     :class:`DistanceField`, the exact distance to any target within ``EXACT_RADIUS`` in navigable
     line of sight. np.inf if nothing is reachable."""
     p = np.asarray(xz, dtype=np.float64).reshape(-1)
