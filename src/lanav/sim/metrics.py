@@ -2,9 +2,10 @@
 
 * DistanceToGoal ``d``: geodesic distance (metres, over ``Home.navigable``) from the agent to the
   nearest view point of any goal instance of the episode (``Episode.goals`` already lists the goal
-  category's instances and those of its children). Computed with
-  :func:`lanav.sim.geodesic.distance_field` over all the view points once per (home, goal set) and
-  sampled at the agent's position every step with :func:`lanav.sim.geodesic.sample_field`.
+  category's instances and those of its children). The envs compute it with
+  :func:`lanav.sim.geodesic.distance_field` over all the view points once per (home, goal set) —
+  the field cache the experts share, :func:`lanav.sim.experts.goal_field` — and sample it at the
+  agent's position every step with :func:`lanav.sim.geodesic.sample_field`.
 * Success ``S``: the agent called stop and ``d < success_distance`` (OVON: 0.25 m).
 * SPL = ``S * d0 / max(d0, L)``: ``d0`` is DistanceToGoal at reset (not the episode file's
   ``geodesic_distance``), ``L`` the summed Euclidean length of the agent's actual moves.
@@ -20,13 +21,11 @@ gives its RL fine-tuning reward (no shaping, collision -0.003, success 5.0).
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
 
-from lanav.sim import geodesic
-from lanav.sim.types import Episode, Home
+from lanav.sim.types import Episode
 
 
 @dataclass(frozen=True)
@@ -74,31 +73,6 @@ def goal_targets(episode: Episode) -> np.ndarray:
         raise ValueError(f"episode {episode.episode_id!r} ({episode.scene_id}): no goal view points "
                          f"(goals: {[g.object_id for g in episode.goals]})")
     return np.asarray(pts, np.float64)
-
-
-class GoalFieldCache:
-    """LRU cache of goal distance fields keyed by (home, goal view points): many episodes share
-    a home and a goal category, and a field costs a Dijkstra over the whole home."""
-
-    def __init__(self, capacity: int = 256):
-        self.capacity = int(capacity)
-        self._d: OrderedDict = OrderedDict()
-        self.hits = 0
-        self.misses = 0
-
-    def get(self, home: Home, targets: np.ndarray) -> np.ndarray:
-        key = (id(home), home.home_id, targets.shape[0], hash(np.round(targets, 4).tobytes()))
-        f = self._d.get(key)
-        if f is not None:
-            self._d.move_to_end(key)
-            self.hits += 1
-            return f[1]
-        self.misses += 1
-        field = geodesic.distance_field(home, targets)
-        self._d[key] = (home, field)   # the home is kept so its id cannot be reused while cached
-        if len(self._d) > self.capacity:
-            self._d.popitem(last=False)
-        return field
 
 
 @dataclass
@@ -183,5 +157,5 @@ def soft_spl_batch(d: np.ndarray, d0: np.ndarray, path_length: np.ndarray) -> np
     return np.where((d0 > 0) & np.isfinite(d), v, 0.0)
 
 
-__all__ = ["RewardConfig", "EpisodeMetrics", "GoalFieldCache", "goal_targets", "spl", "soft_spl", "update_batch",
+__all__ = ["RewardConfig", "EpisodeMetrics", "goal_targets", "spl", "soft_spl", "update_batch",
            "spl_batch", "soft_spl_batch"]
