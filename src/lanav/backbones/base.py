@@ -64,6 +64,10 @@ class Backbone(nn.Module):
         p = next(self.parameters())
         if x.device.type != p.device.type:
             raise ValueError(f"{what} is on {x.device}, but the backbone's parameters are on {p.device}")
+        # Under autocast the parameters' dtype need not match; otherwise a mismatch would only surface
+        # as a matmul error deep inside a layer.
+        if x.dtype != p.dtype and not torch.is_autocast_enabled(x.device.type):
+            raise ValueError(f"{what} has dtype {x.dtype}, but the backbone's parameters are {p.dtype}")
 
     def _check_start(self, s: Tensor | None, shape: tuple[int, ...], device, what: str) -> Tensor:
         if s is None:
