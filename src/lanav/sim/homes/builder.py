@@ -4,7 +4,7 @@ A style supplies a :class:`Layout` (typed rooms as rectangles whose edges are wa
 plus the room pairs to connect by a door or a wide opening) and a :class:`StyleParams` (wall
 thickness, door widths, palettes, furniture catalogue). :class:`Canvas` then
 
-1. paints walls (every room's rectangle outline, ``wall_cells`` thick, centred on the edges; the
+1. paints walls (every room's rectangle outline, ``wall_thickness`` thick, centred on the edges; the
    part of a wall inside a room takes that room's wall colour, the outer face the facade colour),
    floors (per-room-kind floor material) and the room map;
 2. carves doors / openings through shared walls and keeps a clear zone in front of each;
@@ -19,14 +19,13 @@ thickness, door widths, palettes, furniture catalogue). :class:`Canvas` then
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Sequence
+from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
 
 from lanav.sim.homes.raster import label_components, navigable_mask
-from lanav.sim.types import FLOOR, FURNITURE, OBJECT, OUTSIDE, WALL, Home, ObjectInstance, Room
+from lanav.sim.types import FLOOR, OUTSIDE, WALL, Home, ObjectInstance, Room
 
 
 MIN_VIEW_CELLS = 6   # navigable cells within 1 m a goal object must keep (somewhere to view it from)
@@ -54,8 +53,9 @@ class FurnitureKind:
 
 @dataclass
 class Layout:
-    """Rooms in metres: (kind, (x0, z0, x1, z1)) with edges on wall centre lines; connections
-    (a, b, "door" | "open") between rooms sharing an edge. ``origin`` is added to all rooms."""
+    """Rooms in metres: (kind, (x0, z0, x1, z1)) with edges on wall centre lines (x0, z0 >= 0;
+    the canvas adds a margin of OUTSIDE); connections (a, b, "door" | "open") between rooms that
+    share an edge."""
 
     rooms: list[tuple[str, tuple[float, float, float, float]]]
     connections: list[tuple[int, int, str]]

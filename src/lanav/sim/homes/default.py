@@ -4,7 +4,7 @@ A long corridor (hallway) with rooms of varied width and depth on both sides (so
 ragged), optional rooms closing the corridor's ends (a foyer, a big living room or a garage), deep
 rooms sometimes split into a front room and a back room reached only through it (an en-suite
 bathroom behind a bedroom). Thick walls (0.2 m), narrow doors (0.85-1.0 m), muted colours,
-cluttered rooms (many small furniture pieces). 15-30 m across, 8-14 rooms.
+cluttered rooms (many small furniture pieces). About 15-30 m across, 7-15 rooms (mean 12).
 """
 
 from __future__ import annotations

@@ -5,7 +5,8 @@ with one hallway strip along the first split. The largest room is an open-plan l
 to its kitchen / dining neighbours by wide openings (most of the shared wall removed); other rooms
 get wide doors (1.0-1.4 m) along the partition tree, plus a few extra doors that make loops. Thin
 walls (0.1 m), higher ceilings (2.8 m), bright saturated colours, sparse large furniture
-(kitchen islands, long counters). 18-30 m across, 6-12 rooms.
+(kitchen islands, long counters). About 17-28 m across, 5-16 rooms (mean 9), rooms about 2.5x
+the default style's floor area.
 """
 
 from __future__ import annotations
