@@ -69,7 +69,7 @@ def test_study_smoke_on_fakes(tmp_path):
     FakeVectorEnv.started.clear()
     Study(cfg, make_train_env=train_env, env_factory=eval_env, datasets=fake_data(0), hssd_datasets=fake_data(10),
           log=logs.append).run()
-    assert sum("skipped" in m for m in logs) == len(STEPS) - 1
+    assert sum(m.endswith("done before, skipped") for m in logs) == len(STEPS) - 1
     assert FakeVectorEnv.started == []
 
 

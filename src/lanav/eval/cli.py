@@ -4,6 +4,11 @@
     lanav eval s0/checkpoints s1/checkpoints s2/checkpoints --seeds          # one mean ± std row (Table 1)
     lanav eval wsla/checkpoints transformer/checkpoints --compare            # distance table with Δ = A - B
     lanav eval ckpt --context-length 300 --context-mode window               # test-time context l_test
+    lanav eval t100 t300 w100 w300 --l-test 100,200,500,1000                 # context-scaling figure
+    lanav eval transformer/checkpoints wsla/checkpoints --trajectories 4 --video   # paired maps + GIF
+    lanav eval wsla-e1 wsla-uniform wsla --ablation                          # WSLA ablation table
+    lanav eval --efficiency                                                  # params / FLOPs figure
+    lanav eval t/ckpts w/ckpts --style hssd --finetune-steps 20000           # HSSD table (zero-shot, FT)
 
 Writes ``--out`` (default ``eval_out``): per checkpoint ``<label>/<tag>/<split>.jsonl`` (per episode;
 rerunning the same command resumes, skipping finished episodes), ``results.json`` (aggregated) and
@@ -21,7 +26,7 @@ HELP = "evaluate checkpoints: SR/SPL per split and Avg, seeds mean±std, distanc
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("checkpoints", nargs="+", help="checkpoint directories or run checkpoint roots (latest.json)")
+    p.add_argument("checkpoints", nargs="*", help="checkpoint directories or run checkpoint roots (latest.json)")
     p.add_argument("--splits", default="val_seen,val_seen_synonyms,val_unseen", help="comma-separated split names")
     p.add_argument("--episodes", default="all", help="episodes per split: a number (the first N) or 'all'")
     p.add_argument("--num-envs", type=int, default=8, help="episodes run in parallel (one batched env)")
@@ -40,6 +45,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", action="store_true",
                    help="the checkpoints are seeds of ONE backbone: report one mean ± std row (error if backbones differ)")
     p.add_argument("--compare", action="store_true", help="two checkpoints (or two backbone groups): distance table with Δ")
+    p.add_argument("--l-test", default=None,
+                   help="context scaling: comma-separated l_test values; curves per backbone and trained l")
+    p.add_argument("--trajectories", type=int, default=0,
+                   help="two checkpoints (A, B): paired top-down maps of this many episodes of the first split")
+    p.add_argument("--video", action="store_true", help="with --trajectories: an egocentric GIF of B's first episode")
+    p.add_argument("--ablation", action="store_true",
+                   help="WSLA checkpoints: ablation table by their options (expand=1 / uniform / learned weights)")
+    p.add_argument("--efficiency", action="store_true", help="params and FLOPs/action against l per backbone (no checkpoints needed)")
+    p.add_argument("--finetune-steps", type=int, default=0,
+                   help="transfer: fine-tune each checkpoint on --style homes for this many steps, evaluate before and after")
     p.add_argument("--labels", default=None, help="comma-separated names for the checkpoints")
     p.add_argument("--out", default="eval_out", help="output folder")
     p.add_argument("--fresh", action="store_true", help="discard earlier per-episode results instead of resuming")
@@ -65,7 +80,20 @@ def main(args: argparse.Namespace) -> int:
     from lanav.eval.metrics import paired_delta, seed_row
     from lanav.eval.tables import bins_table, distance_table, eval_table, table1
 
+    out = Path(args.out)
+    if args.efficiency:
+        _efficiency(out)
+        if not args.checkpoints:
+            return 0
+    if not args.checkpoints:
+        print("lanav eval: error: give at least one checkpoint (or --efficiency)", file=sys.stderr)
+        return 2
     try:
+        if args.trajectories and len(args.checkpoints) != 2:
+            raise ValueError(f"--trajectories needs exactly two checkpoints (A then B), got {len(args.checkpoints)}")
+        l_tests = [int(x) for x in args.l_test.split(",")] if args.l_test else []
+        if any(l < 1 for l in l_tests):
+            raise ValueError(f"--l-test values must be positive, got {args.l_test}")
         splits = validate_splits(args.splits.split(","))
         n_ep = parse_episodes(args.episodes)
         labels = args.labels.split(",") if args.labels else [None] * len(args.checkpoints)
@@ -91,7 +119,6 @@ def main(args: argparse.Namespace) -> int:
         except (ValueError, FileNotFoundError) as e:
             print(f"lanav eval: error: {ck}: {e}", file=sys.stderr)
             return 2
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     md = [f"# lanav eval ({opts.tag()})", "", eval_table({r.label: r.summaries for r in results}, splits,
                                                         {r.label: r.avg for r in results if r.avg}), ""]
@@ -119,8 +146,112 @@ def main(args: argparse.Namespace) -> int:
         report["distance_delta"] = paired_delta(a, b)
     for r in results:
         md += [f"## Distance bins: {r.label}", "", bins_table(r.bins), ""]
+    try:
+        if l_tests:
+            md += _context(args, opts, l_tests, out, report)
+        if args.ablation:
+            md += _ablation(results, report)
+        if args.trajectories:
+            md += _trajectories(args, opts, results, out, report)
+        if args.finetune_steps:
+            md += _finetune(args, opts, results, out, report)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"lanav eval: error: {e}", file=sys.stderr)
+        return 2
     (out / "results.md").write_text("\n".join(md))
     (out / "results.json").write_text(json.dumps(report, indent=1, default=str))
     print("\n".join(md))
     print(f"\nwrote {out / 'results.md'} and {out / 'results.json'}")
     return 0
+
+
+# ---------------------------------------------------------------------------- the other analyses
+
+
+def _efficiency(out: Path) -> None:
+    from lanav.eval.efficiency import cost_sweep, efficiency_table, plot_efficiency
+
+    rows = cost_sweep()
+    out.mkdir(parents=True, exist_ok=True)
+    plot_efficiency(rows, out / "efficiency.png")
+    text = "## Efficiency (d = 512, 4 layers; lanav.backbones.cost)\n\n" + efficiency_table(rows) + "\n\n![](efficiency.png)\n"
+    (out / "efficiency.md").write_text(text)
+    print(text)
+
+
+def _context(args, opts, l_tests, out: Path, report: dict) -> list[str]:
+    from dataclasses import replace
+
+    from lanav.eval.context_scaling import context_sweep, context_table, plot_context_scaling
+    from lanav.eval.loading import load_policy
+
+    groups: dict[str, dict[int, list[str]]] = {}
+    for ck in args.checkpoints:
+        lp = load_policy(ck)
+        groups.setdefault(lp.backbone, {}).setdefault(lp.trained_context_length, []).append(ck)
+    curves = context_sweep(groups, l_tests, replace(opts, context_length=None), out)
+    plot_context_scaling(curves, out / "context_scaling.png")
+    report["context_scaling"] = {bb: {str(k): v for k, v in c.items()} for bb, c in curves.items()}
+    return ["## Context scaling (SR averaged over the splits)", "", context_table(curves), "", "![](context_scaling.png)", ""]
+
+
+def _ablation(results, report: dict) -> list[str]:
+    from lanav.eval.loading import load_policy
+    from lanav.eval.metrics import mean_std
+    from lanav.eval.tables import ablation_table
+
+    by: dict[str, list[float]] = {}
+    for r in results:
+        if r.backbone != "wsla":
+            raise ValueError(f"--ablation takes WSLA checkpoints; {r.path} is {r.backbone}")
+        if r.avg is None:
+            raise ValueError("--ablation needs the three val splits (Avg SR)")
+        o = load_policy(r.path).config.model.backbone_options or {}
+        variant = "none" if int(o.get("expand", 4)) == 1 else ("uniform" if o.get("weighting", "learned") == "uniform" else "learned")
+        by.setdefault(variant, []).append(r.avg[0])
+    ms = {k: mean_std(v) for k, v in by.items()}
+    report["ablation"] = {k: v.to_json() for k, v in ms.items()}
+    return ["## WSLA ablation (Avg SR)", "", ablation_table(ms), ""]
+
+
+def _trajectories(args, opts, results, out: Path, report: dict) -> list[str]:
+    from lanav.eval.context import PolicyActor
+    from lanav.eval.evaluate import open_split
+    from lanav.eval.loading import eval_sim_config, load_policy
+    from lanav.eval.trajectories import pick_episodes, run_paired
+    from lanav.eval.video import episode_video
+
+    split = opts.splits[0]
+    a, b = results
+    keys = pick_episodes(a.records[split], b.records[split], args.trajectories)
+    la, lb = load_policy(a.path, opts.context_length), load_policy(b.path, opts.context_length)
+    sim = eval_sim_config(la.config, opts.sliding, opts.max_steps)
+    ds = open_split(split, opts.dataset_root, opts.style)
+    names = (a.label, b.label)
+    files = run_paired(PolicyActor(la.policy, opts.context_length if la.backbone != "transformer" else None, opts.context_mode),
+                       PolicyActor(lb.policy, opts.context_length if lb.backbone != "transformer" else None, opts.context_mode),
+                       ds, split, keys, sim, out / "trajectories", names=names, num_envs=opts.num_envs)
+    md = [f"## Paired trajectories (red: {names[0]}, teal: {names[1]})", ""] + [f"![]({f.relative_to(out)})" for f in files]
+    report["trajectories"] = [str(f) for f in files]
+    if args.video and keys:
+        g = episode_video(PolicyActor(lb.policy), ds, split, keys[0], sim, out / "trajectories" / f"{b.label}_episode.gif")
+        md += ["", f"[egocentric video]({g.relative_to(out)})"]
+        report["video"] = str(g)
+    return md + [""]
+
+
+def _finetune(args, opts, results, out: Path, report: dict) -> list[str]:
+    from lanav.eval.evaluate import evaluate_checkpoint
+    from lanav.eval.tables import hssd_table
+    from lanav.eval.transfer import finetune
+
+    split = opts.splits[0]
+    table: dict[str, dict] = {"zero_shot": {}, "finetune": {}}
+    for r in results:
+        root = finetune(r.path, out / "finetune" / r.label, args.finetune_steps, style=opts.style)
+        ft = evaluate_checkpoint(root, opts, out, label=f"{r.label}-ft")
+        table["zero_shot"][r.backbone] = r.summaries[split]
+        table["finetune"][r.backbone] = ft.summaries[split]
+    report["transfer"] = {s: {k: v.to_json() for k, v in d.items()} for s, d in table.items()}
+    return [f"## Transfer ({opts.style} homes, {split}): zero-shot and after {args.finetune_steps} fine-tuning steps", "",
+            hssd_table(table), ""]

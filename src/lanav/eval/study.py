@@ -54,8 +54,8 @@ class StudyConfig:
     memory_l: tuple[int, int] = (1, 100)  # Transformer windows compared at the same budget and rollout length
     context_backbones: tuple[str, ...] = ("transformer", "wsla")
     context_l_train: tuple[int, ...] = (16, 64)     # in addition to the preset's l (the main runs)
-    context_l_test: tuple[int, ...] = (8, 16, 32, 64, 128, 256, 500)
-    context_episodes: int = 20            # per split, for each (policy, l_test)
+    context_l_test: tuple[int, ...] = (8, 32, 128, 500)
+    context_episodes: int = 10            # per split, for each (policy, l_test)
     ablation_expand: int = 4              # E of the expanded variants (the paper: 4)
     transfer_finetune_steps: int = 20_000
     transfer_episodes: int = 40
@@ -111,8 +111,39 @@ class Study:
         tmp.write_text(json.dumps(self.state, indent=1, default=str))
         tmp.replace(self.state_file)
 
+    def plan(self) -> dict[str, int]:
+        """How many training runs and evaluation episodes the selected steps need (an upper bound)."""
+        c, on = self.cfg, set(self.cfg.steps)
+        runs = len(c.backbones) * len(c.seeds) * ("train_main" in on)
+        runs += len(c.memory_l) * ("memory" in on)
+        runs += len(c.context_backbones) * len(c.context_l_train) * ("context" in on)
+        runs += 2 * len(c.seeds) * ("ablation" in on) + 2 * ("transfer" in on)
+        steps = runs * (c.train_steps + c.ppo_steps)
+        eps = 3 * c.eval_episodes * (len(c.backbones) * len(c.seeds) * ("eval_main" in on)
+                                     + (len(c.memory_l) + 1) * ("memory" in on) + 2 * len(c.seeds) * ("ablation" in on))
+        eps += 3 * c.context_episodes * len(c.context_backbones) * (len(c.context_l_train) + 1) * len(c.context_l_test) * ("context" in on)
+        eps += 4 * c.transfer_episodes * ("transfer" in on)
+        return {"training_runs": runs, "training_env_steps": steps, "eval_episodes": eps}
+
+    def dataset_root(self, style: str) -> str | None:
+        """The dataset of ``style`` pinned for the whole study (recorded in study.json at first use):
+        every run and every evaluation of the study sees the same episodes, even if the default
+        dataset's cache key changes meanwhile. None when tests inject their own datasets."""
+        if self.datasets is not None:
+            return None
+        roots = self.state.setdefault("dataset_roots", {})
+        if style not in roots:
+            from lanav.sim.dataset import default_dataset
+
+            roots[style] = str(default_dataset(style=style))
+            self._save()
+        return roots[style]
+
     def run(self) -> Path:
         self.state.setdefault("config", json.loads(json.dumps(asdict(self.cfg), default=str)))
+        p = self.plan()
+        self.log(f"plan: {p['training_runs']} training runs ({p['training_env_steps']} env steps), "
+                 f"<= {p['eval_episodes']} evaluation episodes; finished parts are skipped")
         for step in STEPS:
             if step not in self.cfg.steps:
                 continue
@@ -145,6 +176,7 @@ class Study:
         if rollout_length is not None:
             cfg.rollout.length = int(rollout_length)
         cfg.seed = int(seed)
+        cfg.data.root = self.dataset_root("default")
         cfg.dagger.total_steps = int(self.cfg.train_steps)
         cfg.ppo.total_steps = int(self.cfg.ppo_steps)
         cfg.stages = ["dagger"] + (["ppo"] if self.cfg.ppo_steps > 0 else [])
@@ -188,9 +220,10 @@ class Study:
         return runs
 
     # ------------------------------------------------------------------ evaluation
-    def eval_options(self, episodes: int, splits=VAL_SPLITS, **kw) -> EvalOptions:
+    def eval_options(self, episodes: int, splits=VAL_SPLITS, style: str = "default", **kw) -> EvalOptions:
         return EvalOptions(splits=tuple(splits), num_episodes=episodes, num_envs=self.cfg.eval_num_envs,
-                           max_steps=self.cfg.eval_max_steps, progress=self.cfg.progress, **kw)
+                           max_steps=self.cfg.eval_max_steps, progress=self.cfg.progress, style=style,
+                           dataset_root=self.dataset_root(style), **kw)
 
     def evaluate(self, ck: str, opts: EvalOptions, label: str, hssd: bool = False):
         """evaluate_checkpoint, memoised for this process (the files make it resumable across processes)."""
@@ -352,7 +385,7 @@ class Study:
         if pair is None:
             return {"skipped": "needs a transformer and a wsla run"}
         split = "val_seen"
-        ds = (self.datasets or {}).get(split) or open_split(split, None, "default")
+        ds = (self.datasets or {}).get(split) or open_split(split, self.dataset_root("default"), "default")
         if not hasattr(ds, "home"):
             return {"skipped": "the dataset has no homes to draw"}
         opts = self.eval_options(self.cfg.eval_episodes, splits=(split,))
@@ -384,7 +417,8 @@ class Study:
             out["zero_shot"][bb] = self.evaluate(ck, opts, name, hssd=True).summaries["val_seen"].to_json()
             ft_dir = self.out / "runs" / f"{name}_hssd-ft"
             self.log(f"transfer: fine-tune {name} on hssd homes for {self.cfg.transfer_finetune_steps} steps")
-            root = finetune(ck, ft_dir, self.cfg.transfer_finetune_steps, make_env=self.make_train_env)
+            root = finetune(ck, ft_dir, self.cfg.transfer_finetune_steps, make_env=self.make_train_env,
+                            dataset_root=self.dataset_root("hssd"))
             out["finetune"][bb] = self.evaluate(str(root), opts, f"{name}_hssd-ft", hssd=True).summaries["val_seen"].to_json()
         return out
 

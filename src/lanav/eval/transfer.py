@@ -15,11 +15,11 @@ from typing import Any, Sequence
 
 
 def finetune_config(base_cfg: Any, out_dir: str | Path, steps: int, stages: Sequence[str] = ("dagger",),
-                    style: str = "hssd", seed: int | None = None) -> Any:
+                    style: str = "hssd", seed: int | None = None, dataset_root: str | None = None) -> Any:
     """The fine-tuning run's config: the checkpoint's own config on ``style`` homes with a new budget."""
     cfg = copy.deepcopy(base_cfg)
     cfg.data.style = style
-    cfg.data.root = None
+    cfg.data.root = dataset_root        # None: the embedded default dataset of ``style``
     cfg.stages = list(stages)
     if "dagger" in stages:
         cfg.dagger.total_steps = int(steps)
@@ -34,7 +34,7 @@ def finetune_config(base_cfg: Any, out_dir: str | Path, steps: int, stages: Sequ
 
 
 def finetune(checkpoint: str | Path, out_dir: str | Path, steps: int, stages: Sequence[str] = ("dagger",),
-             style: str = "hssd", overrides: Sequence[str] = (), make_env=None) -> Path:
+             style: str = "hssd", overrides: Sequence[str] = (), make_env=None, dataset_root: str | None = None) -> Path:
     """Fine-tune ``checkpoint`` on ``style`` homes; returns the new run's checkpoint root. Resumable."""
     from lanav.config import apply_overrides
     from lanav.eval.loading import load_policy
@@ -46,7 +46,7 @@ def finetune(checkpoint: str | Path, out_dir: str | Path, steps: int, stages: Se
     if done.exists():
         return root
     base = load_policy(checkpoint)
-    cfg = finetune_config(base.config, out_dir, steps, stages, style)
+    cfg = finetune_config(base.config, out_dir, steps, stages, style, dataset_root=dataset_root)
     if overrides:
         cfg = apply_overrides(cfg, list(overrides))
 
