@@ -15,7 +15,7 @@ import pytest
 from lanav.sim import geodesic as G
 from lanav.sim.homes import generate_home
 from lanav.sim.homes.raster import home_from_cells
-from lanav.sim.types import FLOOR, OBJECT, WALL
+from lanav.sim.types import FLOOR, FURNITURE, OBJECT, WALL
 
 
 # ----------------------------------------------------------------------------- reference
@@ -190,6 +190,21 @@ def test_line_of_sight():
     assert G.line_of_sight(home, (0.5, 0.3), (2.5, 0.3))
     assert G.line_of_sight(home, (0.5, 1.5), (2.5, 1.5), ignore_object=0)
     assert not G.line_of_sight(home, (0.5, 1.5), (2.5, 1.5), ignore_object=1)
+    # height-aware sight lines: a low table blocks in 2D and below its top only; a raised object
+    # only within its [bottom, top] span; walls at every height
+    home.cells[5:25, 15] = FURNITURE
+    home.object_index[5:25, 15] = -1
+    home.heights[5:25, 15] = 0.5
+    a, b = (0.5, 1.5), (2.5, 1.5)
+    assert not G.line_of_sight(home, a, b) and not G.line_of_sight(home, a, b, at_height=0.3)
+    assert G.line_of_sight(home, a, b, at_height=0.88)
+    home.cells[5:25, 15] = OBJECT
+    home.bottoms[5:25, 15], home.heights[5:25, 15] = 0.7, 1.1
+    assert G.line_of_sight(home, a, b, at_height=0.3) and not G.line_of_sight(home, a, b, at_height=0.88)
+    home.cells[5:25, 15] = WALL
+    assert not G.line_of_sight(home, a, b, at_height=3.0)
+    with pytest.raises(ValueError, match="at_height"):
+        G.line_of_sight(home, a, b, at_height=-1.0)
     # through a corner between two diagonal solids: blocked (no corner cutting)
     c2 = np.zeros((10, 10), np.uint8)
     c2[4, 5] = WALL

@@ -24,7 +24,7 @@ import math
 import numba as nb
 import numpy as np
 
-from lanav.sim.types import FLOOR, Home
+from lanav.sim.types import FLOOR, OUTSIDE, WALL, Home
 
 SEED_RADIUS = 0.35        # metres: cells this close to a target (in line of sight) start exact
 EXACT_RADIUS = 1.5        # metres: sample_field is exact for targets in line of sight this close
@@ -164,8 +164,22 @@ def _segment_clear(mask, x0, z0, x1, z1, cell, skip_ends):
 
 
 @nb.njit(cache=True)
-def _free_mask_segment(cells, object_index, ignore_object, x0, z0, x1, z1, cell):
-    """Line of sight over non-solid cells (FLOOR), ignoring the cells of object ``ignore_object``."""
+def _blocks(cells, object_index, heights, bottoms, ignore_object, at_height, i, j):
+    """Whether cell (i, j) blocks a sight line: walls and outside always; furniture and objects
+    (except object ``ignore_object``) when ``at_height`` < 0 (2D) or their span holds it."""
+    k = cells[i, j]
+    if k == FLOOR:
+        return False
+    if ignore_object >= 0 and object_index[i, j] == ignore_object:
+        return False
+    if k == WALL or k == OUTSIDE or at_height < 0.0:
+        return True
+    return bottoms[i, j] <= at_height <= heights[i, j]
+
+
+@nb.njit(cache=True)
+def _free_mask_segment(cells, object_index, heights, bottoms, ignore_object, at_height, x0, z0, x1, z1, cell):
+    """Line of sight between two points: no blocking cell (see ``_blocks``) touched."""
     nz, nx = cells.shape
     i = int(math.floor(z0 / cell))
     j = int(math.floor(x0 / cell))
@@ -191,7 +205,7 @@ def _free_mask_segment(cells, object_index, ignore_object, x0, z0, x1, z1, cell)
     for _ in range(4 * (nz + nx) + 8):
         if i < 0 or j < 0 or i >= nz or j >= nx:
             return False
-        if cells[i, j] != FLOOR and not (ignore_object >= 0 and object_index[i, j] == ignore_object):
+        if _blocks(cells, object_index, heights, bottoms, ignore_object, at_height, i, j):
             return False
         if i == i1 and j == j1:
             return True
@@ -199,7 +213,7 @@ def _free_mask_segment(cells, object_index, ignore_object, x0, z0, x1, z1, cell)
             for ci, cj in ((i, j + sj), (i + si, j)):
                 if ci < 0 or cj < 0 or ci >= nz or cj >= nx:
                     return False
-                if cells[ci, cj] != FLOOR and not (ignore_object >= 0 and object_index[ci, cj] == ignore_object):
+                if _blocks(cells, object_index, heights, bottoms, ignore_object, at_height, ci, cj):
                     return False
             i += si
             j += sj
@@ -358,7 +372,7 @@ def _sample(nav, cells, object_index, field, targets, cell, x, z, exact_radius):
                 if strict:
                     ok = _segment_clear(nav, x, z, cx, cz, cell, True)
                 else:
-                    ok = _free_mask_segment(cells, object_index, -1, x, z, cx, cz, cell)
+                    ok = _free_mask_segment(cells, object_index, field, field, -1, -1.0, x, z, cx, cz, cell)
                 if ok:
                     found = True
                     d = f + math.sqrt((cx - x) ** 2 + (cz - z) ** 2)
@@ -405,7 +419,7 @@ def _waypoint(nav, cells, object_index, field, targets, cell, x, z, lookahead, m
                     if strict:
                         ok = _segment_clear(nav, x, z, cx, cz, cell, True)
                     else:
-                        ok = _free_mask_segment(cells, object_index, -1, x, z, cx, cz, cell)
+                        ok = _free_mask_segment(cells, object_index, field, field, -1, -1.0, x, z, cx, cz, cell)
                     if ok:
                         best = d
                         ci = i
@@ -516,15 +530,21 @@ def geodesic_distance(home: Home, a_xz, b_xz) -> float:
     return sample_field(home, distance_field(home, b), a_xz)
 
 
-def line_of_sight(home: Home, a_xz, b_xz, ignore_object: int = -1) -> bool:
-    """True if no solid cell (wall, furniture, object, outside) lies on the segment a-b (2D, cells
-    touched by the segment, ends included). ``ignore_object``: an index into ``home.objects`` whose
-    cells do not block (to test whether that object is visible from a)."""
+def line_of_sight(home: Home, a_xz, b_xz, ignore_object: int = -1, at_height: float | None = None) -> bool:
+    """True if no blocking cell lies on the segment a-b (cells the segment touches, ends
+    included). Walls and outside always block; furniture and objects block everywhere in 2D
+    (``at_height`` None) or, given a height in metres, only where their [bottom, top] span holds
+    it (a sight line at camera height passes over a low table). ``ignore_object``: an index into
+    ``home.objects`` whose cells never block (to test whether that object is visible from a)."""
     a = np.asarray(a_xz, dtype=np.float64).reshape(-1)
     b = np.asarray(b_xz, dtype=np.float64).reshape(-1)
+    h = -1.0 if at_height is None else float(at_height)
+    if at_height is not None and not h >= 0:
+        raise ValueError(f"at_height must be >= 0 metres or None, got {at_height}")
     return bool(_free_mask_segment(np.ascontiguousarray(home.cells), np.ascontiguousarray(home.object_index),
-                                   int(ignore_object), float(a[0]), float(a[1]), float(b[0]), float(b[1]),
-                                   float(home.cell_size)))
+                                   np.ascontiguousarray(home.heights, dtype=np.float32),
+                                   np.ascontiguousarray(home.bottoms, dtype=np.float32), int(ignore_object), h,
+                                   float(a[0]), float(a[1]), float(b[0]), float(b[1]), float(home.cell_size)))
 
 
 def navigable_segment(home: Home, a_xz, b_xz) -> bool:
