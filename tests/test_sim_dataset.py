@@ -1,0 +1,230 @@
+"""OVON-v1 IO: round trip, validation errors naming file/episode/field, real-file loading, default dataset."""
+
+from __future__ import annotations
+
+import gzip
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from lanav.sim import dataset as dsmod
+from lanav.sim.dataset import DatasetError, EpisodeDataset, generate_dataset, read_content
+from lanav.sim.types import SPLITS
+
+TINY = {s: (1, 6) for s in SPLITS}
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("ovon")
+    generate_dataset(root, sizes=TINY, seed=3)
+    return root
+
+
+def _load_json(p: Path) -> dict:
+    with gzip.open(p, "rt") as f:
+        return json.load(f)
+
+
+def _save_json(p: Path, data: dict) -> None:
+    with gzip.open(p, "wt") as f:
+        json.dump(data, f)
+
+
+def _content(root: Path, split: str) -> Path:
+    return sorted((root / split / "content").glob("*.json.gz"))[0]
+
+
+def test_layout_matches_hm3d_ovon(tiny):
+    for s in SPLITS:
+        shell = _load_json(tiny / s / f"{s}.json.gz")
+        assert shell == {"episodes": [], "goals_by_category": {}}
+        data = _load_json(_content(tiny, s))
+        assert set(data) == {"episodes", "goals_by_category"}
+        e = data["episodes"][0]
+        assert set(e) == {"episode_id", "scene_id", "scene_dataset_config", "start_position", "start_rotation", "info",
+                          "goals", "object_category", "children_object_categories"}
+        assert isinstance(e["episode_id"], str) and e["goals"] == []
+        assert set(e["info"]) == {"geodesic_distance", "euclidean_distance"}
+        assert len(e["start_position"]) == 3 and len(e["start_rotation"]) == 4
+        key = f"{os.path.basename(e['scene_id']).split('.')[0]}_{e['object_category']}"
+        g = data["goals_by_category"][key][0]
+        assert set(g) == {"object_category", "object_id", "position", "view_points"}
+        vp = g["view_points"][0]
+        assert set(vp) == {"agent_state", "iou", "radius"} and set(vp["agent_state"]) == {"position", "rotation"}
+        assert (tiny / "scenes" / e["scene_id"]).exists()
+
+
+def test_round_trip_write_read_equal(tiny, tmp_path):
+    for s in SPLITS:
+        ds = EpisodeDataset(tiny, s)
+        assert len(ds) == 6 and all(e.split == s for e in ds.episodes)
+        homes = {sid: ds.home(sid) for sid in ds.scene_ids}
+        rec = json.loads((tiny / "scenes" / ds.scene_ids[0]).read_text())
+        from lanav.sim.homes import ObjectSpec
+        from lanav.sim.types import Appearance
+
+        specs = {ds.scene_ids[0]: [ObjectSpec(o["category"], Appearance(**{k: tuple(v) if isinstance(v, list) else v
+                                                                          for k, v in o["appearance"].items()}),
+                                              tuple(o["rooms"]), o["count"]) for o in rec["objects"]]}
+        dsmod.write_split(tmp_path, s, {sid: ds.episodes_of(sid) for sid in ds.scene_ids}, homes, specs)
+        again = EpisodeDataset(tmp_path, s)
+        assert again.episodes == ds.episodes
+        # the rewritten content file is byte-identical (deterministic writer)
+        assert _content(tmp_path, s).read_bytes() == _content(tiny, s).read_bytes()
+        h2 = again.home(again.scene_ids[0])
+        assert dsmod.home_checksum(h2) == dsmod.home_checksum(homes[ds.scene_ids[0]])
+
+
+def test_hm3d_disk_names_and_split_aliases(tiny, tmp_path):
+    import shutil
+
+    shutil.copytree(tiny / "val_seen_synonyms", tmp_path / "val_unseen_easy")
+    (tmp_path / "val_unseen_easy" / "val_seen_synonyms.json.gz").rename(tmp_path / "val_unseen_easy" / "val_unseen_easy.json.gz")
+    shutil.copytree(tiny / "scenes", tmp_path / "scenes")
+    a = EpisodeDataset(tmp_path, "val_seen_synonyms")
+    b = EpisodeDataset(tmp_path, "val_unseen_easy")
+    assert a.episodes == b.episodes and a.split == b.split == "val_seen_synonyms"
+    with pytest.raises(FileNotFoundError, match="no folder for split 'val_unseen'"):
+        EpisodeDataset(tmp_path, "val_unseen")
+    with pytest.raises(ValueError, match="unknown split"):
+        EpisodeDataset(tmp_path, "test")
+
+
+def _broken_copy(tiny: Path, tmp_path: Path, split: str, edit) -> tuple[Path, str]:
+    import shutil
+
+    shutil.copytree(tiny, tmp_path / "ds")
+    p = _content(tmp_path / "ds", split)
+    data = _load_json(p)
+    eid = edit(data)
+    _save_json(p, data)
+    return p, eid
+
+
+@pytest.mark.parametrize("case", ["missing_field", "unknown_category", "no_view_points", "missing_info_field",
+                                  "bad_vector", "duplicate_id"])
+def test_malformed_files_name_file_episode_and_field(tiny, tmp_path, case):
+    def edit(data):
+        e = data["episodes"][2]
+        if case == "missing_field":
+            del e["start_rotation"]
+        elif case == "unknown_category":
+            e["object_category"] = "flux capacitor"
+        elif case == "no_view_points":
+            key = f"{os.path.basename(e['scene_id']).split('.')[0]}_{e['object_category']}"
+            data["goals_by_category"][key][0]["view_points"] = []
+        elif case == "missing_info_field":
+            del e["info"]["geodesic_distance"]
+        elif case == "bad_vector":
+            e["start_position"] = [1.0, 2.0]
+        elif case == "duplicate_id":
+            e["episode_id"] = data["episodes"][1]["episode_id"]
+        return e["episode_id"]
+
+    p, eid = _broken_copy(tiny, tmp_path, "val_seen", edit)
+    with pytest.raises(DatasetError) as err:
+        EpisodeDataset(tmp_path / "ds", "val_seen")
+    msg = str(err.value)
+    assert str(p) in msg
+    field = {"missing_field": "start_rotation", "unknown_category": "object_category", "no_view_points": "view_points",
+             "missing_info_field": "info.geodesic_distance", "bad_vector": "start_position",
+             "duplicate_id": "episode_id"}[case]
+    assert field in msg
+    if case != "no_view_points":  # goal lists are shared: that error names the goal key instead
+        assert f"episode {eid!r}" in msg
+    else:
+        assert "goals_by_category" in msg
+
+
+def test_start_off_navigable_area_is_an_error_naming_the_episode(tiny, tmp_path):
+    def edit(data):
+        e = data["episodes"][1]
+        e["start_position"] = [0.01, 0.0, 0.01]   # the home's corner: outside / wall
+        return e["episode_id"]
+
+    p, eid = _broken_copy(tiny, tmp_path, "train", edit)
+    ds = EpisodeDataset(tmp_path / "ds", "train")  # structure is fine
+    with pytest.raises(DatasetError, match=r"episode '%s'.*start_position.*off the navigable area" % eid) as err:
+        ds.home(ds.scene_ids[0])
+    assert str(p) in str(err.value)
+    with pytest.raises(DatasetError):
+        EpisodeDataset(tmp_path / "ds", "train", validate_geometry=True)
+
+
+def test_changed_generator_is_detected(tiny, tmp_path):
+    import shutil
+
+    shutil.copytree(tiny, tmp_path / "ds")
+    ds = EpisodeDataset(tmp_path / "ds", "val_seen")
+    hp = tmp_path / "ds" / "scenes" / ds.scene_ids[0]
+    rec = json.loads(hp.read_text())
+    rec["checksum"] = "0" * 16
+    hp.write_text(json.dumps(rec))
+    with pytest.raises(DatasetError, match="checksum.*regenerate"):
+        ds.home(ds.scene_ids[0])
+
+
+def test_real_hm3d_ovon_files_load_without_a_simulator(tmp_path):
+    # a minimal file in HM3D-OVON's own format (scene ids point to .glb scans, categories outside our vocabulary)
+    vp = {"agent_state": {"position": [1.0, 0.1, 2.0], "rotation": [0, 0.38, 0, 0.92]}, "iou": 0.2, "radius": 1.0}
+    goal = {"object_category": "wine rack", "object_id": "wine_rack_12", "position": [1.5, 0.5, 2.5], "view_points": [vp]}
+    ep = {"episode_id": "17", "scene_id": "hm3d/val/00800-TEEsavR23oF/TEEsavR23oF.basis.glb",
+          "scene_dataset_config": "data/scene_datasets/hm3d/hm3d_annotated_basis.scene_dataset_config.json",
+          "start_position": [0.0, 0.1, 0.0], "start_rotation": [0, 0.7, 0, 0.7], "info": {"geodesic_distance": 3.2,
+          "euclidean_distance": 2.9}, "goals": [], "object_category": "wine rack", "children_object_categories": []}
+    d = tmp_path / "val_unseen_hard"
+    (d / "content").mkdir(parents=True)
+    _save_json(d / "val_unseen_hard.json.gz", {"episodes": [], "goals_by_category": {}})
+    _save_json(d / "content" / "TEEsavR23oF.json.gz", {"episodes": [ep], "goals_by_category": {"TEEsavR23oF_wine rack": [goal]}})
+    ds = EpisodeDataset(tmp_path, "val_unseen")
+    assert len(ds) == 1
+    e = ds.episodes[0]
+    assert e.object_category == "wine rack" and e.goals[0].view_points[0].position == (1.0, 0.1, 2.0)
+    assert e.geodesic_distance == 3.2
+    with pytest.raises(RuntimeError, match="habitat-sim"):
+        ds.home(e.scene_id)
+    # a real file missing its goals is still an error naming the file
+    _save_json(d / "content" / "TEEsavR23oF.json.gz", {"episodes": [ep], "goals_by_category": {}})
+    with pytest.raises(DatasetError, match="TEEsavR23oF.json.gz.*episode '17'.*goals"):
+        EpisodeDataset(tmp_path, "val_unseen")
+
+
+def test_unreadable_file_is_an_error_naming_it(tmp_path):
+    p = tmp_path / "x.json.gz"
+    p.write_bytes(b"not gzip")
+    with pytest.raises(DatasetError, match="x.json.gz"):
+        read_content(p)
+
+
+def test_subset_spreads_over_scenes(tiny, tmp_path):
+    ds = EpisodeDataset(tiny, "train")
+    sub = ds.subset(4)
+    assert len(sub.episodes) == 4 and len(ds.episodes) == 6
+    assert sub.episodes == ds.episodes[:4]  # one scene: file order
+    assert sub.home(sub.episodes[0].scene_id) is ds.home(ds.episodes[0].scene_id)
+
+
+def test_generation_is_deterministic(tiny, tmp_path):
+    generate_dataset(tmp_path, sizes={"val_unseen": (1, 6)}, splits=["val_unseen"], seed=3)
+    assert _content(tmp_path, "val_unseen").read_bytes() == _content(tiny, "val_unseen").read_bytes()
+    generate_dataset(tmp_path / "other", sizes={"val_unseen": (1, 6)}, splits=["val_unseen"], seed=4)
+    assert _content(tmp_path / "other", "val_unseen").read_bytes() != _content(tiny, "val_unseen").read_bytes()
+
+
+def test_default_dataset_is_generated_once_into_the_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("LANAV_CACHE", str(tmp_path))
+    sizes = {s: (1, 3) for s in SPLITS}
+    root = dsmod.default_dataset(sizes=sizes, progress=False)
+    assert root.parent == tmp_path / "datasets" and root.name.startswith("default-")
+    assert (root / "generation.json").exists()
+    stamp = (root / "generation.json").stat().st_mtime_ns
+    calls = []
+    monkeypatch.setattr(dsmod, "generate_dataset", lambda *a, **k: calls.append(1))
+    assert dsmod.default_dataset(sizes=sizes, progress=False) == root
+    assert not calls and (root / "generation.json").stat().st_mtime_ns == stamp
+    assert not list(tmp_path.glob("datasets/.*tmp*")), "temporary build folder left behind"
+    for s in SPLITS:
+        assert len(EpisodeDataset(root, s)) == 3
