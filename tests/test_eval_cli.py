@@ -113,3 +113,31 @@ def test_cli_errors(tmp_path, capsys):
     tiny_checkpoint(tmp_path / "nocfg", config=False)
     assert eval_cli.main(_args(argv=[str(tmp_path / "nocfg"), "--seeds"])) == 2
     assert "no config" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_lanav_eval_analyses_on_the_real_benchmark(tmp_path):
+    """`lanav eval` with every analysis flag on tiny random checkpoints and the embedded benchmark."""
+    import subprocess
+    import sys
+
+    from lanav.config import load_config
+    from lanav.policy import LANavPolicy
+
+    cks = []
+    for bb in ("transformer", "wsla"):
+        cfg = load_config("tiny", [f"model.backbone={bb}"])
+        cks.append(str(save_checkpoint(tmp_path / bb / "checkpoints", model=LANavPolicy(cfg.model), config=cfg,
+                                       counters={"env_steps": 1})))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "lanav", "eval", *cks, "--episodes", "2", "--num-envs", "2", "--max-steps", "15",
+           "--compare", "--l-test", "2,6", "--trajectories", "1", "--video", "--efficiency", "--out", str(out), "--quiet"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=1500)
+    assert r.returncode == 0, r.stderr[-3000:]
+    md = (out / "results.md").read_text()
+    for title in ("Table 1 layout", "Distance-stratified", "Context scaling", "Paired trajectories"):
+        assert title in md
+    assert list((out / "trajectories").glob("*.png")) and list((out / "trajectories").glob("*.gif"))
+    assert (out / "efficiency.png").exists() and (out / "context_scaling.png").exists()
+    rec = json.loads((out / "results.json").read_text())
+    assert set(rec["context_scaling"]) == {"transformer", "wsla"}

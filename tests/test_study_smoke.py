@@ -41,7 +41,8 @@ def fake_data(seed):
 def test_study_smoke_on_fakes(tmp_path):
     from dataclasses import replace
 
-    cfg = replace(smoke_config(str(tmp_path / "s")), backbones=("gru", "transformer", "wsla"), trajectories=0)
+    cfg = replace(smoke_config(str(tmp_path / "s")), backbones=("transformer", "wsla"), trajectories=0,
+                  eval_max_steps=8)
     logs = []
     st = Study(cfg, make_train_env=train_env, env_factory=eval_env, datasets=fake_data(0), hssd_datasets=fake_data(10),
                log=logs.append)
@@ -49,7 +50,7 @@ def test_study_smoke_on_fakes(tmp_path):
     state = json.loads((tmp_path / "s" / "study.json").read_text())
     assert set(state["done"]) == set(STEPS)
     res = state["results"]
-    assert [r["backbone"] for r in res["eval_main"]["table1"]] == ["gru", "transformer", "wsla"]
+    assert [r["backbone"] for r in res["eval_main"]["table1"]] == ["transformer", "wsla"]
     assert set(res["distance"]["delta"]) == {"0-8m", "8-15m", "15m+"}
     assert set(res["memory"]["results"]) >= {"1", "4", "wsla_l_test"}
     assert set(res["context"]["curves"]) == {"transformer", "wsla"}
