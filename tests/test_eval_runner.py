@@ -227,3 +227,41 @@ def test_context_actor_bad_input():
     p = NoEmbed()
     with pytest.raises(ValueError, match="embed"):
         PolicyActor(p, l_test=5, mode="window")
+
+
+@pytest.mark.parametrize("backbone", ["gru", "gated_deltanet"])
+def test_window_mode_matches_evaluate_actions_over_the_window(backbone):
+    """A real LANav policy: window-mode logits == evaluate_actions over the last L inputs from a zero state."""
+    from lanav.config import load_config
+    from lanav.policy import LANavPolicy
+
+    torch.manual_seed(0)
+    cfg = load_config("tiny", [f"model.backbone={backbone}"])
+    pol = LANavPolicy(cfg.model).double().eval()
+    rng = np.random.default_rng(0)
+    B, T, L = 2, 11, 4
+    H = cfg.sim.height
+    rgb = rng.integers(0, 255, size=(B, T, H, H, 3), dtype=np.uint8)
+    prev = rng.integers(0, 6, size=(B, T))
+    prev[:, 0] = -1
+    prev[1, 6] = -1                                  # row 1: a new episode starts at t = 6
+    goal = np.array(["chair", "bed"], dtype=object)
+    actor = PolicyActor(pol, l_test=L, mode="window")
+    actor.reset(B)
+    got = []
+    for t in range(T):
+        actor.act({"rgb": rgb[:, t], "goal": goal, "prev_action": prev[:, t]}, prev[:, t] < 0, True)
+        got.append(actor.last_logits.clone())
+    for b in range(B):
+        ep_start = 0
+        for t in range(T):
+            if prev[b, t] < 0:
+                ep_start = t
+            lo = max(ep_start, t - L + 1)
+            obs = {"rgb": rgb[b:b + 1, lo:t + 1].reshape(-1, H, H, 3), "goal": np.array([goal[b]] * (t + 1 - lo), dtype=object),
+                   "prev_action": prev[b, lo:t + 1]}
+            inp = pol.encode_obs(obs)
+            inp = type(inp)(inp.image[None], inp.goal[None], inp.prev_action[None])
+            ref = pol.evaluate_actions(inp, torch.zeros(1, t + 1 - lo, dtype=torch.long), None,
+                                       torch.zeros(1, t + 1 - lo, dtype=torch.bool)).logits[0, -1]
+            assert torch.allclose(got[t][b], ref, atol=1e-9), (backbone, b, t)

@@ -121,6 +121,7 @@ class PolicyActor:
             y = y.clone()
             y[idx] = y_w[:, -1]
         logits = _logits(p, y)
+        self.last_logits = logits          # [N, A], kept for inspection (tests compare it to a recompute)
         if deterministic:
             return logits.argmax(-1)
         return torch.distributions.Categorical(logits=logits).sample()
