@@ -273,3 +273,21 @@ def test_distance_field_keeps_targets_through_pickle_and_views():
     assert isinstance(g, G.DistanceField) and np.array_equal(g.targets, f.targets)
     assert np.array_equal(np.asarray(g), np.asarray(f)) and g.dtype == np.float32
     assert G.sample_field(home, g, (1.3, 1.2)) == pytest.approx(0.3, abs=1e-9)   # exact near a target
+
+
+def test_replaced_or_edited_home_arrays_are_seen():
+    """The kernel-array cache must notice a shallow copy with its own navigable mask (as the
+    frontier teacher builds) and in-place edits."""
+    import copy
+
+    home = _open_home(40)
+    a, b = (1.0, 2.0), (3.0, 2.0)
+    assert G.geodesic_distance(home, a, b) == pytest.approx(2.0, abs=1e-6)
+    known = copy.copy(home)
+    known.navigable = home.navigable.copy()
+    known.navigable[:, 20] = False                       # a wall only the copy knows about
+    assert math.isinf(G.geodesic_distance(known, a, b))
+    assert G.geodesic_distance(home, a, b) == pytest.approx(2.0, abs=1e-6)
+    home.navigable[:, 20] = False                        # in place
+    assert math.isinf(G.geodesic_distance(home, a, b))
+    assert not G.navigable_segment(home, a, b)

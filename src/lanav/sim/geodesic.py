@@ -37,12 +37,15 @@ class DistanceField(np.ndarray):
     targets: np.ndarray
 
     def __new__(cls, values: np.ndarray, targets: np.ndarray) -> "DistanceField":
-        obj = np.asarray(values, dtype=np.float32).view(cls)
-        obj.targets = np.asarray(targets, dtype=np.float64).reshape(-1, 2)
+        plain = np.ascontiguousarray(values, dtype=np.float32)
+        obj = plain.view(cls)
+        obj.targets = np.ascontiguousarray(np.asarray(targets, dtype=np.float64).reshape(-1, 2))
+        obj._plain = plain           # the same memory as a plain ndarray, for fast kernel calls
         return obj
 
     def __array_finalize__(self, obj) -> None:  # keeps .targets through views and copies
         self.targets = getattr(obj, "targets", np.zeros((0, 2), np.float64))
+        self._plain = None           # a derived array (view, copy, result) has its own memory
 
     def __reduce__(self):                        # keeps .targets through pickling (worker processes)
         fn, args, state = super().__reduce__()
@@ -52,6 +55,7 @@ class DistanceField(np.ndarray):
         base, targets = state
         super().__setstate__(base)
         self.targets = targets
+        self._plain = None
 
 
 # ----------------------------------------------------------------------------- neighbourhood
@@ -470,7 +474,53 @@ def _waypoint(nav, cells, object_index, field, targets, cell, x, z, lookahead, m
     return rx, rz, True
 
 
-# ----------------------------------------------------------------------------- public API
+# ----------------------------------------------------------------------------- array preparation
+_NO_TARGETS = np.zeros((0, 2), np.float64)
+_HOME_ARRAYS = (("navigable", np.bool_), ("cells", np.uint8), ("object_index", np.int32),
+                ("heights", np.float32), ("bottoms", np.float32))
+
+
+def _c(a, dtype) -> np.ndarray:
+    """``a`` as a C-contiguous plain ndarray of ``dtype`` (no copy when it already is one)."""
+    if type(a) is not np.ndarray:
+        a = a.view(np.ndarray) if isinstance(a, np.ndarray) else np.asarray(a)
+    if a.dtype != dtype or not a.flags.c_contiguous:
+        a = np.ascontiguousarray(a, dtype=dtype)
+    return a
+
+
+def _home_arrays(home: Home) -> tuple[np.ndarray, ...]:
+    """Kernel-ready (navigable, cells, object_index, heights, bottoms) of a home. When the home's
+    own arrays already have the kernels' dtypes and layout (generated homes do) they are used as
+    they are, and that finding is cached on the home (keyed by the arrays' identity, so replacing
+    an attribute is noticed); otherwise converted copies are made on every call. Either way
+    in-place edits of a home's arrays are seen."""
+    cache = home.__dict__.get("_geodesic_arrays")
+    if cache is not None and all(x is getattr(home, name) for x, (name, _) in zip(cache, _HOME_ARRAYS)):
+        return cache
+    arrays = tuple(_c(getattr(home, name), dt) for name, dt in _HOME_ARRAYS)
+    if all(x is getattr(home, name) for x, (name, _) in zip(arrays, _HOME_ARRAYS)):
+        home.__dict__["_geodesic_arrays"] = arrays
+    return arrays
+
+
+def _field_arrays(field) -> tuple[np.ndarray, np.ndarray]:
+    """Kernel-ready (field float32 [nz, nx], targets float64 [K, 2]) of a DistanceField or array."""
+    plain = getattr(field, "_plain", None)
+    if plain is not None:
+        return plain, field.targets
+    return _c(field, np.float32), _c(getattr(field, "targets", _NO_TARGETS), np.float64)
+
+
+def _point(xz) -> tuple[float, float]:
+    """(x, z) Python floats from a pair or an array of 2; ValueError otherwise."""
+    try:
+        x, z = xz
+        return float(x), float(z)
+    except (TypeError, ValueError):
+        raise ValueError(f"expected a point (x, z), got {xz!r}") from None
+
+
 def _targets_array(targets_xz) -> np.ndarray:
     t = np.asarray(targets_xz, dtype=np.float64)
     if t.ndim == 1 and t.shape[0] == 2:
@@ -490,6 +540,12 @@ def _check_inside(home: Home, xz: np.ndarray, what: str) -> None:
                          f"{xz[bad][:3].tolist()}")
 
 
+def _check_field(home: Home, field) -> None:
+    if field.shape != home.cells.shape:
+        raise ValueError(f"field shape {field.shape} does not match home {home.home_id!r} grid {home.shape}")
+
+
+# ----------------------------------------------------------------------------- public API
 def distance_field(home: Home, targets_xz: np.ndarray, neighbourhood_radius: int = NEIGHBOURHOOD) -> DistanceField:
     """Metres from every cell centre to the nearest target, over ``home.navigable``.
 
@@ -501,8 +557,7 @@ def distance_field(home: Home, targets_xz: np.ndarray, neighbourhood_radius: int
     t = _targets_array(targets_xz) if len(np.asarray(targets_xz).reshape(-1)) else np.zeros((0, 2))
     _check_inside(home, t, "targets_xz")
     moves, lengths, ptr, check = neighbourhood(neighbourhood_radius)
-    nav = np.ascontiguousarray(home.navigable, dtype=np.bool_)
-    d = _dijkstra(nav, t, float(home.cell_size), SEED_RADIUS, moves, lengths, ptr, check)
+    d = _dijkstra(_home_arrays(home)[0], t, float(home.cell_size), SEED_RADIUS, moves, lengths, ptr, check)
     return DistanceField(d.astype(np.float32), t)
 
 
@@ -511,16 +566,12 @@ def sample_field(home: Home, field: np.ndarray, xz) -> float:
     over navigable cells q in the 5x5 block around p reachable in a straight navigable hop (hops
     that only avoid solids if p's cell is not navigable and no such hop exists), and, for a
     :class:`DistanceField`, the exact distance to any target within ``EXACT_RADIUS`` in navigable
-    line of sight. np.inf if nothing is reachable."""
-    p = np.asarray(xz, dtype=np.float64).reshape(-1)
-    if p.shape != (2,):
-        raise ValueError(f"xz must be a point (x, z), got shape {np.shape(xz)}")
-    if field.shape != home.shape:
-        raise ValueError(f"field shape {field.shape} does not match home {home.home_id!r} grid {home.shape}")
-    targets = getattr(field, "targets", np.zeros((0, 2)))
-    return float(_sample(np.ascontiguousarray(home.navigable, dtype=np.bool_), np.ascontiguousarray(home.cells),
-                         np.ascontiguousarray(home.object_index), np.asarray(field, dtype=np.float32), np.asarray(targets, np.float64),
-                         float(home.cell_size), float(p[0]), float(p[1]), EXACT_RADIUS))
+    line of sight. np.inf if nothing is reachable. (Called every env step: a few microseconds.)"""
+    x, z = _point(xz)
+    _check_field(home, field)
+    f, targets = _field_arrays(field)
+    nav, cells, obj, _, _ = _home_arrays(home)
+    return float(_sample(nav, cells, obj, f, targets, float(home.cell_size), x, z, EXACT_RADIUS))
 
 
 def geodesic_distance(home: Home, a_xz, b_xz) -> float:
@@ -536,23 +587,21 @@ def line_of_sight(home: Home, a_xz, b_xz, ignore_object: int = -1, at_height: fl
     (``at_height`` None) or, given a height in metres, only where their [bottom, top] span holds
     it (a sight line at camera height passes over a low table). ``ignore_object``: an index into
     ``home.objects`` whose cells never block (to test whether that object is visible from a)."""
-    a = np.asarray(a_xz, dtype=np.float64).reshape(-1)
-    b = np.asarray(b_xz, dtype=np.float64).reshape(-1)
+    ax, az = _point(a_xz)
+    bx, bz = _point(b_xz)
     h = -1.0 if at_height is None else float(at_height)
     if at_height is not None and not h >= 0:
         raise ValueError(f"at_height must be >= 0 metres or None, got {at_height}")
-    return bool(_free_mask_segment(np.ascontiguousarray(home.cells), np.ascontiguousarray(home.object_index),
-                                   np.ascontiguousarray(home.heights, dtype=np.float32),
-                                   np.ascontiguousarray(home.bottoms, dtype=np.float32), int(ignore_object), h,
-                                   float(a[0]), float(a[1]), float(b[0]), float(b[1]), float(home.cell_size)))
+    _, cells, obj, heights, bottoms = _home_arrays(home)
+    return bool(_free_mask_segment(cells, obj, heights, bottoms, int(ignore_object), h, ax, az, bx, bz,
+                                   float(home.cell_size)))
 
 
 def navigable_segment(home: Home, a_xz, b_xz) -> bool:
     """True if every cell the segment a-b touches is navigable, except the two end cells."""
-    a = np.asarray(a_xz, dtype=np.float64).reshape(-1)
-    b = np.asarray(b_xz, dtype=np.float64).reshape(-1)
-    return bool(_segment_clear(np.ascontiguousarray(home.navigable, dtype=np.bool_), float(a[0]), float(a[1]),
-                               float(b[0]), float(b[1]), float(home.cell_size), True))
+    ax, az = _point(a_xz)
+    bx, bz = _point(b_xz)
+    return bool(_segment_clear(_home_arrays(home)[0], ax, az, bx, bz, float(home.cell_size), True))
 
 
 def next_waypoint(home: Home, field: np.ndarray, xz, lookahead: float = 1.0) -> tuple[float, float]:
@@ -561,13 +610,11 @@ def next_waypoint(home: Home, field: np.ndarray, xz, lookahead: float = 1.0) -> 
     ``lookahead`` along the field's shortest-path chain that is reachable in a straight navigable
     line (string pulling). Returns (x, z) unchanged when nothing around is reachable (e.g. the
     field is inf here)."""
-    p = np.asarray(xz, dtype=np.float64).reshape(-1)
-    if field.shape != home.shape:
-        raise ValueError(f"field shape {field.shape} does not match home {home.home_id!r} grid {home.shape}")
-    targets = getattr(field, "targets", np.zeros((0, 2)))
+    px, pz = _point(xz)
+    _check_field(home, field)
     moves, lengths, ptr, check = neighbourhood(NEIGHBOURHOOD)
-    x, z, _ = _waypoint(np.ascontiguousarray(home.navigable, dtype=np.bool_), np.ascontiguousarray(home.cells),
-                        np.ascontiguousarray(home.object_index), np.asarray(field, dtype=np.float32),
-                        np.asarray(targets, np.float64), float(home.cell_size), float(p[0]), float(p[1]),
-                        float(lookahead), moves, lengths, ptr, check)
+    nav, cells, obj, _, _ = _home_arrays(home)
+    f, targets = _field_arrays(field)
+    x, z, _ = _waypoint(nav, cells, obj, f, targets, float(home.cell_size), px, pz, float(lookahead),
+                        moves, lengths, ptr, check)
     return float(x), float(z)
