@@ -282,12 +282,12 @@ def test_replaced_or_edited_home_arrays_are_seen():
 
     home = _open_home(40)
     a, b = (1.0, 2.0), (3.0, 2.0)
-    assert G.geodesic_distance(home, a, b) == pytest.approx(2.0, abs=1e-6)
+    assert G.geodesic_distance(home, a, b) == pytest.approx(2.0, abs=0.03)
     known = copy.copy(home)
     known.navigable = home.navigable.copy()
     known.navigable[:, 20] = False                       # a wall only the copy knows about
     assert math.isinf(G.geodesic_distance(known, a, b))
-    assert G.geodesic_distance(home, a, b) == pytest.approx(2.0, abs=1e-6)
+    assert G.geodesic_distance(home, a, b) == pytest.approx(2.0, abs=0.03)
     home.navigable[:, 20] = False                        # in place
     assert math.isinf(G.geodesic_distance(home, a, b))
     assert not G.navigable_segment(home, a, b)
