@@ -66,16 +66,19 @@ def flops_per_action(name: str, l: int, d_model: int = 512, n_layers: int = 4, *
 
 def cost_table(ls: tuple[int, ...] = (100, 500, 1000), d_model: int = 512, n_layers: int = 4,
                names: tuple[str, ...] = BACKBONES) -> list[dict]:
-    """One row per (backbone [, acting mode], l): params, GFLOPs/action, and the paper's number where it gives one."""
+    """One row per (backbone [, acting mode], l): params, GFLOPs/action, and the paper's number where it
+    gives one (only at the paper's d_model=512, n_layers=4)."""
     rows = []
     for name in names:
         variants = [("kv_cache", {"acting": "kv_cache"}), ("recompute", {"acting": "recompute"})] if name == "transformer" else [("", {})]
         for mode, opts in variants:
             params = param_count(name, d_model, n_layers, **opts)
             for l in ls:
-                paper = PAPER_GFLOPS.get((name, l)) if mode in ("recompute", "") else None
-                if paper is None and mode == "" and (name, None) in PAPER_GFLOPS:
-                    paper = PAPER_GFLOPS[(name, None)]
+                paper = None
+                if (d_model, n_layers) == (512, 4):  # the paper's numbers are for its configuration only
+                    paper = PAPER_GFLOPS.get((name, l)) if mode in ("recompute", "") else None
+                    if paper is None and mode == "":
+                        paper = PAPER_GFLOPS.get((name, None))
                 rows.append({
                     "backbone": name + (f"[{mode}]" if mode else ""),
                     "l": l,

@@ -150,16 +150,18 @@ class WindowedAttention(nn.Module):
 
     # ----------------------------------------------------------- acting form
     def step(self, x: Tensor, state: dict[str, Tensor], episode_start: Tensor) -> tuple[Tensor, dict[str, Tensor]]:
-        """x [B, D], episode_start bool [B] -> y [B, D]: attend over the cached W slots plus itself."""
+        """x [B, D], episode_start bool [B] -> y [B, D]: attend over the cached W slots plus itself.
+
+        Memory traffic is what an acting step costs at large B*l, so the cache is read once by the two
+        products (scores over the cache and over the new token are joined only as [B, H, 1, W+1]
+        probabilities, never by concatenating keys) and written once into the new state.
+        """
         B, D = x.shape
         W = self.cache_slots
         dev = x.device
         fresh = episode_start
-        length = torch.where(fresh, 0, state["len"])
+        length = torch.where(fresh, 0, state["len"])  # a fresh row's cache is masked out entirely
         pos = torch.where(fresh, 0, state["pos"])
-        keep_old = (~fresh)[:, None, None, None]
-        k_old = torch.where(keep_old, state["k"], 0.0)
-        v_old = torch.where(keep_old, state["v"], 0.0)
 
         cos, sin = rope_angles(pos, self.head_dim, self.rope_theta, x.dtype)  # [B, dh]
         cos, sin = cos[:, None, None], sin[:, None, None]
@@ -168,21 +170,37 @@ class WindowedAttention(nn.Module):
         k = apply_rope(self._heads(self.k_proj(x1)), cos, sin)
         v = self._heads(self.v_proj(x1))
 
-        k_all = torch.cat([k_old, k], dim=2)  # [B, H, W+1, dh]
-        v_all = torch.cat([v_old, v], dim=2)
-        valid = torch.cat([torch.arange(W, device=dev)[None, :] >= (W - length)[:, None],
-                           torch.ones(B, 1, dtype=torch.bool, device=dev)], dim=1)  # [B, W+1]
-        o = F.scaled_dot_product_attention(q, k_all, v_all, attn_mask=valid[:, None, None, :])
+        k_old, v_old = state["k"], state["v"]  # [B, H, W, dh]
+        valid = torch.arange(W, device=dev)[None, :] >= (W - length)[:, None]  # [B, W]
+        scale = self.head_dim ** -0.5
+        s_cache = (q @ k_old.transpose(-1, -2)) * scale  # [B, H, 1, W]
+        s_cache = s_cache.masked_fill(~valid[:, None, None, :], float("-inf"))
+        s_self = (q @ k.transpose(-1, -2)) * scale  # [B, H, 1, 1]
+        p = torch.softmax(torch.cat([s_cache, s_self], dim=-1), dim=-1)
+        o = p[..., :W] @ v_old + p[..., W:] @ v  # [B, H, 1, dh]; masked slots have p = 0 exactly
         y = self.o_proj(o.reshape(B, D))
-        # drop the oldest slot; the dropped one is either invalid (zero) or falls out of the window
-        keep = valid[:, 1:][:, None, :, None]
+
+        # drop the oldest slot (invalid, hence zero, or out of the window); zero what a reset cut off
+        keep = valid[:, 1:, None].to(x.dtype)[:, None]  # [B, 1, W-1, 1]
         new_state = {
-            "k": torch.where(keep, k_all[:, :, 1:], 0.0),
-            "v": torch.where(keep, v_all[:, :, 1:], 0.0),
+            "k": self._shift_in(k_old, keep, k),
+            "v": self._shift_in(v_old, keep, v),
             "len": torch.clamp(length + 1, max=W),
             "pos": pos + 1,
         }
         return y, new_state
+
+    @staticmethod
+    def _shift_in(old: Tensor, keep: Tensor, new: Tensor) -> Tensor:
+        """[old[:, :, 1:] * keep ; new] along the slot dim, in one pass when no gradient is needed."""
+        if old.shape[2] == 0:
+            return old
+        if torch.is_grad_enabled() and (old.requires_grad or new.requires_grad or keep.requires_grad):
+            return torch.cat([old[:, :, 1:] * keep, new], dim=2)
+        out = torch.empty_like(old)
+        torch.mul(old[:, :, 1:], keep, out=out[:, :, :-1])
+        out[:, :, -1:] = new
+        return out
 
     # ------------------------------------------------------------------- cost
     def flops_per_step(self, window: int | None = None) -> int:
