@@ -3,6 +3,7 @@ placement, size, and measurable differences between the two styles."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -47,6 +48,7 @@ def test_deterministic():
                      "room_map", "palette_secondary"):
             assert np.array_equal(getattr(a, name), getattr(b, name)), name
         assert a.objects == b.objects and a.rooms == b.rooms and a.generation_info == b.generation_info
+        json.dumps(a.generation_info)                    # plain JSON types only
         c = generate_home(style, 8, specs)
         assert a.shape != c.shape or not np.array_equal(a.cells, c.cells)
 
