@@ -11,6 +11,15 @@ from lanav.ops import naive
 from lanav.ops import fla_glue
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    # Small tensors: one intra-op thread is much faster on a shared machine; restored afterwards.
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 def rel(a, b):
     return ((a - b).norm() / b.norm().clamp_min(1e-300)).item()
 

@@ -93,3 +93,39 @@ def run_kernel_bench(B: int = 8, T: int = 512, H: int = 4, K: int = 128, V: int 
         return rows
     finally:
         torch.set_num_threads(old_threads)
+
+
+def format_rows(rows: list[dict]) -> str:
+    """A plain-text table of ``run_kernel_bench`` rows."""
+    lines = [f"{'form':<22}{'ms (fwd+bwd)':>14}{'x vs ours':>11}"]
+    for r in rows:
+        if "note" in r:
+            lines.append(f"{r['form']:<22}  {r['note']}")
+        else:
+            lines.append(f"{r['form']:<22}{r['ms']:>14.1f}{r['x_vs_ours']:>11.2f}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m lanav.bench.kernels [--T 512 ...] [--json out.json]``: print the table, optionally write JSON."""
+    import argparse
+    import json
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    for name, default in (("B", 8), ("T", 512), ("H", 4), ("K", 128), ("V", 128), ("repeats", 3), ("chunk-size", 64)):
+        ap.add_argument(f"--{name}", type=int, default=default)
+    ap.add_argument("--threads", type=int, default=1, help="torch intra-op threads (default 1: single core)")
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--json", default=None, help="write the rows to this JSON file")
+    a = ap.parse_args(argv)
+    rows = run_kernel_bench(B=a.B, T=a.T, H=a.H, K=a.K, V=a.V, repeats=a.repeats, device=a.device,
+                            chunk_size=a.chunk_size, threads=a.threads)
+    print(format_rows(rows))
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(rows, f, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

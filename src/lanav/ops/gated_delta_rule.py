@@ -102,59 +102,59 @@ def _chunk_torch(q, k, v, g, beta, scale, initial_state, episode_start, chunk_si
     N = -(-T // C)
     pad = N * C - T
 
-    def heads(x: Tensor, d: int) -> Tensor:  # [B, T, H, d] -> [B, H, N, C, d] in the work dtype
-        return pad_time(x.to(dt), pad).view(B, N, C, H, d).permute(0, 3, 1, 2, 4)
+    # Layout chunk-major, [N, B, H, C, ...], contiguous: a chunk's slice is a contiguous view (no copies in the
+    # loop's matmuls) and ``unbind(0)``'s backward is one stack.
+    def heads(x: Tensor, d: int) -> Tensor:  # [B, T, H, d] -> [N, B, H, C, d] in the work dtype
+        return pad_time(x.to(dt), pad).view(B, N, C, H, d).permute(1, 0, 3, 2, 4).contiguous()
 
-    def gate(x: Tensor | None) -> Tensor:  # [B, T, H] -> [B, H, N, C]
+    def gate(x: Tensor | None) -> Tensor:  # [B, T, H] -> [N, B, H, C]
         if x is None:
-            return torch.zeros(B, H, N, C, dtype=dt, device=q.device)
-        return pad_time(x.to(dt), pad).view(B, N, C, H).permute(0, 3, 1, 2)
+            return torch.zeros(N, B, H, C, dtype=dt, device=q.device)
+        return pad_time(x.to(dt), pad).view(B, N, C, H).permute(1, 0, 3, 2)
 
     qc, kc, vc = heads(q, K) * scale, heads(k, K), heads(v, V)
     gc, bc = gate(g), gate(beta)
-    G = gc.cumsum(-1)  # [B, H, N, C]
+    G = gc.cumsum(-1)  # [N, B, H, C]
 
     seg: ChunkSegments | None = None
     if episode_start is not None and bool(episode_start.any()):
         seg = chunk_segments(pad_time(episode_start, pad, False), C)
+        # [B, N, ...] -> [N, B, 1, ...] (broadcast over heads)
+        seg = ChunkSegments(*(x.transpose(0, 1).unsqueeze(2) for x in (seg.same, seg.first, seg.last, seg.carry)))
     causal = torch.ones(C, C, dtype=torch.bool, device=q.device).tril()
-    valid = causal if seg is None else (seg.same & causal).unsqueeze(1)  # [C, C] or [B, 1, N, C, C]
-    D = torch.exp((G.unsqueeze(-1) - G.unsqueeze(-2)).masked_fill(~valid, float("-inf")))  # [B, H, N, C, C]
+    valid = causal if seg is None else (seg.same & causal)  # [C, C] or [N, B, 1, C, C]
+    D = torch.exp((G.unsqueeze(-1) - G.unsqueeze(-2)).masked_fill(~valid, float("-inf")))  # [N, B, H, C, C]
     strict = torch.ones(C, C, dtype=torch.bool, device=q.device).tril(-1)
 
     kk = kc @ kc.transpose(-1, -2)
     A = (bc.unsqueeze(-1) * kk * D).masked_fill(~strict, 0.0)
     eG = torch.exp(G)
-    eG_f = eG if seg is None else eG * seg.first.unsqueeze(1)
+    eG_f = eG if seg is None else eG * seg.first
     rhs = torch.cat([bc.unsqueeze(-1) * vc, (bc * eG_f).unsqueeze(-1) * kc], dim=-1)
-    UW = unit_lower_inverse(A) @ rhs  # (I + A)^-1 [beta V | beta K exp(G) f]
-    U, W = UW[..., :V], UW[..., V:]
+    U, W = (unit_lower_inverse(A) @ rhs).split([V, K], dim=-1)  # (I + A)^-1 [beta V | beta K exp(G) f]
 
-    P = (qc @ kc.transpose(-1, -2)) * D  # [B, H, N, C, C]
+    P = (qc @ kc.transpose(-1, -2)) * D  # [N, B, H, C, C]
     Qg = qc * eG_f.unsqueeze(-1)  # queries that read the entering state
     G_last = G[..., -1:]
     kd_w = torch.exp(G_last - G)
     if seg is not None:
-        kd_w = kd_w * seg.last.unsqueeze(1)
-    Kd_t = (kc * kd_w.unsqueeze(-1)).transpose(-1, -2)  # [B, H, N, K, C]: keys that reach the leaving state
-    carry = torch.exp(G_last)  # [B, H, N, 1]
+        kd_w = kd_w * seg.last
+    Kd_t = (kc * kd_w.unsqueeze(-1)).transpose(-1, -2)  # [N, B, H, K, C]: keys that reach the leaving state
+    carry = torch.exp(G_last).unsqueeze(-1)  # [N, B, H, 1, 1]
     if seg is not None:
-        carry = carry * seg.carry.unsqueeze(1).unsqueeze(-1)
+        carry = carry * seg.carry[..., None, None]
 
     S = (torch.zeros(B, H, K, V, dtype=dt, device=q.device) if initial_state is None
          else initial_state.to(device=q.device, dtype=dt))
-    # Chunk-major, contiguous per-chunk slices: no strided copies in the loop, and unbind's backward is
-    # one stack (indexing a chunk out of [B, H, N, ...] would allocate a full-size zero gradient per chunk).
-    per_chunk = lambda x: x.movedim(2, 0).contiguous().unbind(0)  # noqa: E731
-    U_n, W_n, Kd_n, carry_n = per_chunk(U), per_chunk(W), per_chunk(Kd_t), per_chunk(carry.unsqueeze(-1))
+    U_n, W_n, Kd_n, carry_n = U.unbind(0), W.unbind(0), Kd_t.unbind(0), carry.unbind(0)
     states, v_new = [], []
     for n in range(N):  # the only sequential part: two matmuls per chunk
         states.append(S)
         vn = U_n[n] - W_n[n] @ S  # V' [B, H, C, V]
         v_new.append(vn)
         S = carry_n[n] * S + Kd_n[n] @ vn
-    o = Qg @ torch.stack(states, dim=2) + P @ torch.stack(v_new, dim=2)  # [B, H, N, C, V], all chunks at once
-    o = o.permute(0, 2, 3, 1, 4).reshape(B, N * C, H, V)[:, :T]
+    o = Qg @ torch.stack(states) + P @ torch.stack(v_new)  # [N, B, H, C, V], all chunks at once
+    o = o.permute(1, 0, 3, 2, 4).reshape(B, N * C, H, V)[:, :T]
     return o.to(out_dtype), S
 
 
