@@ -3,7 +3,8 @@
 1. **Experts.** For every split, each expert (``oracle``, ``teacher``) drives an
    :class:`~lanav.sim.vector_env.OVONVectorEnv` over ``episodes`` episodes of the split (spread
    evenly over its homes, each run exactly once). SR / SPL / soft SPL / steps / collisions come from
-   the env's own ``info`` at episode ends, so the numbers are the benchmark's metrics. The oracle
+   the env's own ``info`` at episode ends, so the numbers are the benchmark's metrics (frames are
+   rendered at 16x16 there: the experts do not use them; the task settings are the defaults). The oracle
    should be near 100 % SR and SPL near 1; the teacher explores first, so it is lower.
 2. **Start distances.** The share of episodes in the bins 0-8 m, 8-15 m, 15 m+ (per split, from the
    episode files' ``info.geodesic_distance``).
@@ -37,7 +38,12 @@ def distance_bins(episodes) -> dict[str, float]:
     return {name: round(float(c / total), 4) for name, c in zip(BIN_NAMES, counts)}
 
 
-def run_expert(dataset, kind: str, num_envs: int = 8, config: SimConfig = SimConfig(), progress: bool = True) -> dict:
+# Experts do not look at frames: render tiny ones so the expert runs measure the experts, not the renderer.
+EXPERT_RUN_CONFIG = SimConfig(width=16, height=16)
+
+
+def run_expert(dataset, kind: str, num_envs: int = 8, config: SimConfig = EXPERT_RUN_CONFIG,
+               progress: bool = True) -> dict:
     """Run expert ``kind`` over every episode of ``dataset`` once; mean metrics and steps/s."""
     from lanav.sim.vector_env import OVONVectorEnv
 

@@ -1,0 +1,169 @@
+"""Experts: the oracle reaches goals near-optimally, the teacher explores with fog of war and reaches
+goals, both never tilt; ``lanav sim check`` smoke run."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from lanav.sim.agent import AgentState, heading_from_quaternion, step_agent
+from lanav.sim.episodes import generate_split, goals_for_home, sample_episodes
+from lanav.sim.experts import FrontierTeacher, OracleExpert, _reveal, goal_field, make_expert
+from lanav.sim.geodesic import sample_field
+from lanav.sim.homes.raster import home_from_cells, navigable_mask
+from lanav.sim.types import (FLOOR, LOOK_DOWN, LOOK_UP, OBJECT, SPLITS, STOP, WALL, ObjectInstance, Room,
+                             SimConfig)
+
+CFG = SimConfig()
+
+
+def rollout(home, episode, expert, config=CFG, max_steps=500):
+    """(success, spl, actions) of ``expert`` on ``episode``, stepping with the env's dynamics."""
+    field = goal_field(home, episode)
+    s = AgentState(episode.start_position[0], episode.start_position[2], heading_from_quaternion(episode.start_rotation))
+    d0 = sample_field(home, field, (s.x, s.z))
+    length, actions = 0.0, []
+    for _ in range(max_steps):
+        a = expert.act(s)
+        actions.append(a)
+        if a == STOP:
+            break
+        s, _, moved = step_agent(home, s, a, config)
+        length += moved
+    ok = actions[-1] == STOP and sample_field(home, field, (s.x, s.z)) < config.success_distance
+    return ok, (d0 / max(d0, length)) if ok else 0.0, actions
+
+
+@pytest.fixture(scope="module")
+def gen():
+    return generate_split("val_seen", 1, 12, style="default", seed=21)
+
+
+def _episodes(gen):
+    sid = next(iter(gen.episodes_by_scene))
+    return gen.homes[sid], gen.episodes_by_scene[sid]
+
+
+def test_oracle_success_and_spl(gen):
+    home, eps = _episodes(gen)
+    res = [rollout(home, e, OracleExpert(home, e, CFG)) for e in eps]
+    sr = np.mean([r[0] for r in res])
+    spl = np.mean([r[1] for r in res])
+    assert sr == 1.0, [r[0] for r in res]
+    assert spl > 0.9, spl
+    assert all(LOOK_UP not in r[2] and LOOK_DOWN not in r[2] for r in res)
+
+
+def test_oracle_with_sliding_too(gen):
+    home, eps = _episodes(gen)
+    cfg = SimConfig(allow_sliding=True)
+    res = [rollout(home, e, OracleExpert(home, e, cfg), cfg) for e in eps[:6]]
+    assert all(r[0] for r in res)
+
+
+def test_teacher_reaches_goals_and_never_tilts(gen):
+    home, eps = _episodes(gen)
+    short = sorted(eps, key=lambda e: e.geodesic_distance)[:6]
+    res = [rollout(home, e, FrontierTeacher(home, e, CFG)) for e in short]
+    assert sum(r[0] for r in res) >= 4, [(e.geodesic_distance, r[0], len(r[2])) for e, r in zip(short, res)]
+    assert all(LOOK_UP not in r[2] and LOOK_DOWN not in r[2] for r in res)
+    # it explores: on average longer paths than the oracle's
+    orc = [rollout(home, e, OracleExpert(home, e, CFG)) for e in short]
+    assert np.mean([len(r[2]) for r in res]) >= np.mean([len(r[2]) for r in orc])
+
+
+def _open_room_home():
+    """10 m x 6 m room with a wall splitting it (door at the top) and one object."""
+    c = np.zeros((60, 100), np.uint8)
+    c[0, :] = c[-1, :] = c[:, 0] = c[:, -1] = WALL
+    c[15:, 50] = WALL
+    home = home_from_cells(c, 0.1, 0.18)
+    sl = (slice(28, 34), slice(80, 90))
+    home.cells[sl], home.object_index[sl], home.heights[sl] = OBJECT, 0, 0.8
+    home.objects = [ObjectInstance("grid_0", "sofa", (8.5, 3.1), (1.0, 0.6), 0.8, 0.0, 0)]
+    home.navigable = navigable_mask(home.cells, 0.18, 0.1)
+    home.rooms = [Room("living_room", (0, 0, 10, 6))]
+    return home
+
+
+def _slow_cone(home, x, z, heading, fov, rng):
+    """Reference: cells whose centre is in the cone and in line of sight (fine march, solids block)."""
+    out = np.zeros(home.shape, bool)
+    for i in range(home.shape[0]):
+        for j in range(home.shape[1]):
+            cx, cz = home.to_world(i, j)
+            dx, dz = cx - x, cz - z
+            r = math.hypot(dx, dz)
+            if r > rng or r < 1e-9:
+                continue
+            ang = math.atan2(-dx, -dz)
+            if abs(math.atan2(math.sin(ang - heading), math.cos(ang - heading))) > fov / 2:
+                continue
+            ok = True
+            for t in np.linspace(0, 1, 200)[:-1]:
+                a, b = home.to_cell(x + dx * t, z + dz * t)
+                if (a, b) != (i, j) and home.cells[a, b] != FLOOR:
+                    ok = False
+                    break
+            out[i, j] = ok
+    return out
+
+
+def test_fog_of_war_reveals_the_visible_cone_only():
+    home = _open_room_home()
+    x, z, heading = 2.05, 3.05, -math.pi / 2          # looking along +x, towards the wall at x = 5
+    seen = np.zeros(home.shape, np.bool_)
+    _reveal(seen, home.cells, x, z, heading, math.radians(42), 3.0, 0.0, home.cell_size)
+    ref = _slow_cone(home, x, z, heading, math.radians(42), 3.0)
+    # rays sample the cone: nearly every reference cell is revealed, nothing far outside it is
+    assert (seen & ref).sum() >= 0.95 * ref.sum()
+    ii, jj = np.nonzero(seen)
+    for i, j in zip(ii, jj):
+        cx, cz = home.to_world(i, j)
+        assert math.hypot(cx - x, cz - z) <= 3.0 + home.cell_size
+    assert not seen[:, 52:].any(), "cells behind the wall must stay unknown"
+
+
+def test_teacher_explores_then_beelines():
+    home = _open_room_home()
+    goals = goals_for_home(home)
+    eps = sample_episodes(home, "t/grid.home.json", "val_seen", goals, 3, seed=0)
+    assert eps
+    for e in eps:
+        t = FrontierTeacher(home, e, CFG)
+        ok, _, acts = rollout(home, e, t)
+        assert ok and t.mode == "beeline"
+        assert t.seen.sum() > 0
+    with pytest.raises(ValueError, match="unknown expert"):
+        make_expert("random", home, eps[0])
+
+
+def test_check_smoke(tmp_path, capsys):
+    from lanav.cli import main
+    from lanav.sim.dataset import generate_dataset
+
+    splits = ["val_seen", "val_unseen"]
+    generate_dataset(tmp_path / "ds", sizes={s: (1, 3) for s in splits}, splits=splits, seed=2)
+    out = tmp_path / "check.json"
+    rc = main(["sim", "check", "--root", str(tmp_path / "ds"), "--splits", ",".join(splits), "--episodes", "2",
+               "--experts", "oracle", "--no-speed", "--json", str(out)])
+    assert rc == 0
+    report = json.loads(out.read_text())
+    assert set(report["splits"]) == set(splits)
+    for split, e in report["splits"].items():
+        r = e["experts"]["oracle"]
+        assert r["episodes"] == 2 and r["success"] == 1.0 and r["spl"] > 0.8
+        assert abs(sum(e["distance_bins"].values()) - 1) < 1e-6
+    assert "val_unseen" in capsys.readouterr().out
+
+
+def test_speed_measurement_runs(tmp_path):
+    from lanav.sim.check import env_speed
+    from lanav.sim.dataset import EpisodeDataset, generate_dataset
+
+    generate_dataset(tmp_path, sizes={"val_seen": (1, 3)}, splits=["val_seen"], seed=2)
+    rate = env_speed(EpisodeDataset(tmp_path, "val_seen"), num_envs=4, size=16, threads=1, seconds=0.2)
+    assert rate > 0
