@@ -248,8 +248,10 @@ def table(rows: list[dict], cols: list[str] | None = None) -> str:
     return "\n".join([line(cols), line(["-" * x for x in w])] + [line(r) for r in cells])
 
 
-def run(cfg: BackboneBenchConfig, json_path: str | Path | None = None, out=sys.stdout) -> dict:
-    """Run every section, print the tables to ``out``, write the JSON if asked; returns the result dict."""
+def run(cfg: BackboneBenchConfig, json_path: str | Path | None = None, out=None) -> dict:
+    """Run every section, print the tables to ``out`` (default stdout), write the JSON if asked; returns
+    the result dict."""
+    out = sys.stdout if out is None else out
     old_threads = torch.get_num_threads()
     torch.set_num_threads(cfg.threads)
     try:
