@@ -77,6 +77,14 @@ def test_cache_encodes_each_string_once():
     assert torch.equal(x[0], x[2]) and torch.equal(x[1], y[0])
     assert c([]).shape == (0, 4)
 
+    # prefetch: the first miss encodes the miss and the prefetch list in one call, later hits cost nothing
+    enc.calls.clear()
+    c = CachedTextEncoder(enc, prefetch=["p", "q", "a"])
+    c(["a"])
+    assert enc.calls == [["a", "p", "q"]]
+    c(["q", "p", "a"])
+    assert len(enc.calls) == 1 and c.num_calls == 1
+
     class Wrong:
         out_dim = 4
 
@@ -85,6 +93,19 @@ def test_cache_encodes_each_string_once():
 
     with pytest.raises(ValueError, match=r"returned shape \(1, 5\), expected \[1, 4\]"):
         CachedTextEncoder(Wrong())(["x"])
+
+
+def test_policy_prefetches_the_benchmark_vocabulary():
+    from lanav.encoders.text import vocabulary_names
+    from lanav.policy import LANavPolicy
+
+    names = vocabulary_names()
+    assert "sofa" in names and "couch" in names and len(set(names)) == len(names)
+    pol = LANavPolicy(ModelConfig(backbone="gru", d_model=8, n_layers=1, text_encoder="hash", text_dim=4,
+                                  cnn=CNNConfig(channels=[4], kernel_sizes=[3], strides=[2], out_dim=4)))
+    pol.encode_obs({"rgb": np.zeros((1, 8, 8, 3), np.uint8), "goal": ["a goal outside the vocabulary"],
+                    "prev_action": np.array([-1])})
+    assert pol.text.num_calls == 1 and pol.text.num_encoded == len(names) + 1
 
 
 def test_minilm_is_the_offline_default():

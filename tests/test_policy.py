@@ -111,7 +111,7 @@ def test_gradients_reach_every_trainable_part():
 def test_fusion_matches_equation_4():
     """o_t = W_o [v_t; g; e(a_{t-1} + 1)] + b_o, the start token being index 0."""
     torch.manual_seed(0)
-    policy = LANavPolicy(tiny_cfg("gru")).double()
+    policy = LANavPolicy(tiny_cfg("gru", text_prefetch="none")).double()
     rng = np.random.default_rng(0)
     obs = make_obs(rng, 4, np.array([-1, 0, 3, 5]), ["chair", "bed", "chair", "tv"])
     x = policy.encode_obs(obs)

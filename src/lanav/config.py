@@ -66,6 +66,7 @@ class ModelConfig:
     image_encoder: Literal["cnn", "siglip"] = "cnn"
     text_encoder: Literal["minilm", "siglip", "hash"] = "minilm"   # "hash": offline bag-of-words, tests only
     text_dim: int = 384                      # only for text_encoder "hash" (others report their own size)
+    text_prefetch: Literal["vocabulary", "none"] = "vocabulary"  # batch-encode the benchmark's goal names on first use
     siglip_path: Optional[str] = None        # local dir, or a hub id resolved in the local HF cache only
     siglip_allow_download: bool = False      # never download unless the user asks
     siglip_batch_size: int = 64              # images per SigLIP forward (memory bound)

@@ -27,35 +27,57 @@ class CachedTextEncoder:
     ``encoder(texts)`` -> float32 [N, out_dim] on ``device`` (CPU unless given).
     """
 
-    def __init__(self, encoder: TextEncoder):
+    def __init__(self, encoder: TextEncoder, prefetch: Iterable[str] = ()):
         self.encoder = encoder
         self.out_dim = int(encoder.out_dim)
         self._cache: dict[str, Tensor] = {}
         self.num_encoded = 0  # distinct strings sent to the encoder (for reports and tests)
+        self.num_calls = 0    # encoder calls
+        # encoded together with the first miss: one batched call instead of one call per new goal
+        # string during training (a MiniLM call costs ~0.1-0.5 s on a busy CPU, batching ~10x less per string)
+        self._prefetch = [str(t) for t in prefetch]
+
+    def prefetch(self, texts: Iterable[str]) -> None:
+        """Encode every not yet cached string of ``texts`` now, in one batch."""
+        self._encode_missing([str(t) for t in texts])
+
+    def _encode_missing(self, texts: list[str]) -> None:
+        missing = sorted({t for t in texts if t not in self._cache})
+        if not missing:
+            return
+        with torch.inference_mode():
+            emb = torch.as_tensor(self.encoder.encode(missing))
+        self.num_calls += 1
+        if emb.dim() != 2 or emb.shape != (len(missing), self.out_dim):
+            raise ValueError(
+                f"text encoder {type(self.encoder).__name__} returned shape {tuple(emb.shape)}, "
+                f"expected [{len(missing)}, {self.out_dim}]"
+            )
+        emb = emb.detach().to("cpu", torch.float32).clone()
+        for t, e in zip(missing, emb):
+            self._cache[t] = e
+        self.num_encoded += len(missing)
 
     def __len__(self) -> int:
         return len(self._cache)
 
     def __call__(self, texts: Iterable[str], device=None) -> Tensor:
         texts = [str(t) for t in texts]
-        missing = sorted({t for t in texts if t not in self._cache})
-        if missing:
-            with torch.inference_mode():
-                emb = torch.as_tensor(self.encoder.encode(missing))
-            if emb.dim() != 2 or emb.shape != (len(missing), self.out_dim):
-                raise ValueError(
-                    f"text encoder {type(self.encoder).__name__} returned shape {tuple(emb.shape)}, "
-                    f"expected [{len(missing)}, {self.out_dim}]"
-                )
-            emb = emb.detach().to("cpu", torch.float32).clone()
-            for t, e in zip(missing, emb):
-                self._cache[t] = e
-            self.num_encoded += len(missing)
+        if any(t not in self._cache for t in texts):
+            extra, self._prefetch = self._prefetch, []
+            self._encode_missing(texts + extra)
         if not texts:
             out = torch.zeros(0, self.out_dim)
         else:
             out = torch.stack([self._cache[t] for t in texts])
         return out if device is None else out.to(device)
+
+
+def vocabulary_names() -> list[str]:
+    """Every goal text of the embedded benchmark (canonical names and synonyms of lanav.sim.vocabulary)."""
+    from lanav.sim.vocabulary import CATEGORIES
+
+    return [n for c in CATEGORIES for n in c.names]
 
 
 class HashTextEncoder:

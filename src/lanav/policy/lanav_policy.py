@@ -28,6 +28,7 @@ from torch import Tensor, nn
 
 from lanav.backbones.state import State
 from lanav.encoders import CachedTextEncoder, ImageEncoder, TextEncoder, build_image_encoder, build_text_encoder
+from lanav.encoders.text import vocabulary_names
 from lanav.policy.inputs import PolicyInputs
 from lanav.sim.types import NUM_ACTIONS
 
@@ -90,7 +91,8 @@ class LANavPolicy(nn.Module):
         else:
             img.requires_grad_(False)
             self._frozen = [img]          # a plain list: not registered, not in state_dict / parameters()
-        self.text = CachedTextEncoder(txt)
+        prefetch = vocabulary_names() if getattr(config, "text_prefetch", "none") == "vocabulary" else ()
+        self.text = CachedTextEncoder(txt, prefetch=prefetch)
         self.image_dim, self.text_dim = int(img.out_dim), int(self.text.out_dim)
 
         self.prev_action_embed = nn.Embedding(NUM_ACTIONS + 1, config.prev_action_dim)
