@@ -16,7 +16,8 @@ Sections (each printed as a table and stored in the JSON):
 Targets (reported, not asserted): linear-attention acting latency flat in l (l=1000 within 15% of
 l=100); WSLA's batch-1 step within 3x of the weight-read time.
 
-Times are medians over repeats after one warm-up call, with ``threads`` intra-op threads (default 1:
+Times are medians over repeats after one warm-up call (the full run's training rows: one call, no
+warm-up, as each takes minutes on a CPU), with ``threads`` intra-op threads (default 1:
 the numbers are single-core and not disturbed by other jobs competing for the cores).
 """
 
@@ -49,11 +50,12 @@ class BackboneBenchConfig:
     n_layers: int = 4
     train_batch: int = 32
     train_T: int = 500
-    train_repeats: int = 2
+    train_repeats: int = 1
+    train_warmup: bool = False          # at B=32, T=500 one call takes long enough to time on its own
     act_batches: tuple[int, ...] = (1, 32)
     act_ls: tuple[int, ...] = (100, 500, 1000)
     act_repeats: int = 20
-    recompute_repeats: int = 2          # a recompute step at l=1000, B=32 is ~1 TFLOP
+    recompute_repeats: int = 1          # a recompute step at l=1000, B=32 is ~1 TFLOP
     recompute_batches: tuple[int, ...] = (1, 32)
     kernel: dict = field(default_factory=lambda: {"B": 8, "T": 512, "H": 4, "K": 128, "V": 128, "repeats": 3})
     copy_mbytes: int = 256
@@ -63,14 +65,14 @@ class BackboneBenchConfig:
 
     @classmethod
     def quick(cls) -> "BackboneBenchConfig":
-        return cls(train_batch=2, train_T=100, train_repeats=1, act_ls=(100, 1000), act_repeats=3,
+        return cls(train_batch=2, train_T=100, train_repeats=1, train_warmup=True, act_ls=(100, 1000), act_repeats=3,
                    recompute_repeats=1, recompute_batches=(1,),
                    kernel={"B": 1, "T": 128, "H": 4, "K": 64, "V": 64, "repeats": 1}, copy_mbytes=128)
 
     @classmethod
     def tiny(cls) -> "BackboneBenchConfig":
         """For tests: every code path at toy sizes."""
-        return cls(d_model=32, n_layers=2, train_batch=2, train_T=20, train_repeats=1, act_batches=(1, 2),
+        return cls(d_model=32, n_layers=2, train_batch=2, train_T=20, train_repeats=1, train_warmup=True, act_batches=(1, 2),
                    act_ls=(4, 8), act_repeats=1, recompute_repeats=1, recompute_batches=(1,),
                    kernel={"B": 1, "T": 16, "H": 2, "K": 8, "V": 8, "repeats": 1}, copy_mbytes=4)
 
@@ -94,10 +96,11 @@ def _sync(device: str) -> None:
         torch.cuda.synchronize()
 
 
-def time_ms(fn: Callable[[], object], repeats: int, device: str = "cpu") -> float:
-    """Median wall time of ``fn()`` in ms over ``repeats`` calls after one warm-up call."""
-    fn()
-    _sync(device)
+def time_ms(fn: Callable[[], object], repeats: int, device: str = "cpu", warmup: bool = True) -> float:
+    """Median wall time of ``fn()`` in ms over ``repeats`` calls (after one warm-up call unless told not)."""
+    if warmup:
+        fn()
+        _sync(device)
     ts = []
     for _ in range(max(1, repeats)):
         t0 = time.perf_counter()
@@ -148,7 +151,7 @@ def bench_train(cfg: BackboneBenchConfig, prog: Progress) -> list[dict]:
             y, _ = bb(x, None, es)
             y.square().mean().backward()
 
-        ms = time_ms(fwd_bwd, cfg.train_repeats, cfg.device)
+        ms = time_ms(fwd_bwd, cfg.train_repeats, cfg.device, warmup=cfg.train_warmup)
         rows.append({"backbone": name, "B": B, "T": T, "ms": round(ms, 1), "ktok_per_s": round(B * T / ms, 2)})
         prog.tick(f"train {name}: {ms:.0f} ms")
     return rows
