@@ -437,9 +437,9 @@ class EpisodeDataset:
 # ----------------------------------------------------------------------------- default dataset
 DEFAULT_SIZES: dict[str, tuple[int, int]] = {  # split -> (homes, episodes per home)
     "train": (40, 50),
-    "val_seen": (10, 50),
-    "val_seen_synonyms": (10, 50),
-    "val_unseen": (10, 50),
+    "val_seen": (10, 100),
+    "val_seen_synonyms": (10, 100),
+    "val_unseen": (10, 100),
 }
 
 

@@ -15,8 +15,8 @@ turn), until a forward move succeeds again.
 ``FrontierTeacher`` is HM3D-OVON's teacher: a privileged top-down occupancy map with fog of war,
 revealed at every call by a 42-degree, 3 m visibility cone (rays stop at the first solid cell).
 Frontiers are known navigable cells next to unknown cells. While the goal is farther than 3.5 m
-(geodesic, privileged), it walks to the nearest frontier by geodesic distance over the *known*
-navigable cells, preferring frontiers at least 1.5 m away (nearer ones get revealed on the way;
+(geodesic, privileged), it walks to the cheapest frontier: forward steps along the geodesic over the *known* navigable
+cells plus the turns needed to face it, preferring frontiers at least 1.5 m away (nearer ones get revealed on the way;
 chasing them makes the agent dither), and replans only when it reached that frontier or stopped
 getting closer;
 once the goal's nearest view point is within 3.5 m it beelines along the true shortest path; within
@@ -282,7 +282,17 @@ class FrontierTeacher(_Follower):
         far = np.where(cand >= self.expert.min_frontier_distance, cand, np.inf)
         if np.isfinite(far).any():
             cand = far
-        flat = int(np.argmin(cand))
+        # cost in steps: forward steps along the path plus the turns to face the frontier (a turn
+        # costs a step like a forward move, so prefer frontiers ahead of the agent)
+        ii, jj = np.nonzero(np.isfinite(cand))
+        if len(ii) == 0:
+            return False
+        cx, cz = (jj + 0.5) * self.home.cell_size, (ii + 0.5) * self.home.cell_size
+        bearing = np.arctan2(-(cx - state.x), -(cz - state.z))
+        dtheta = np.abs(np.arctan2(np.sin(bearing - state.heading), np.cos(bearing - state.heading)))
+        cost = cand[ii, jj] / self.config.forward_step + dtheta / math.radians(self.config.turn_angle)
+        k = int(np.argmin(cost))
+        flat = int(ii[k] * self.home.shape[1] + jj[k])
         if not np.isfinite(cand.flat[flat]):
             return False
         i, j = divmod(flat, self.home.shape[1])
