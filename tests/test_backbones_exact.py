@@ -276,3 +276,17 @@ def test_recompute_equals_kv_cache_within_l_and_one_layer():
     assert rel(b[:, :6], a[:, :6]) < 1e-10
     assert (b[0, 10:] - a[0, 10:]).abs().max() > 1e-6
     assert rel(a, f) < 1e-10  # kv_cache still equals the training form
+
+
+def test_transformer_positions_are_relative():
+    """Shifting every RoPE position (``pos`` of an empty cache: all tokens of the first episode shift
+    together) changes nothing: only position differences count."""
+    bb = make("transformer", {"context_length": 7}, torch.float64)
+    x, es, _ = inputs(torch.float64)
+    s0 = bb.initial_state(B)
+    shifted = State(s0.kind, {k: (t + 1000 if k.endswith("pos") else t) for k, t in s0.tensors.items()})
+    with torch.no_grad():
+        y, st = bb(x, s0, es)
+        y2, st2 = bb(x, shifted, es)
+    assert rel(y2, y) < 1e-10
+    assert int(st2.get("0.pos")[0] - st.get("0.pos")[0]) == 1000  # row 0 never restarts

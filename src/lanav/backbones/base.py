@@ -52,6 +52,10 @@ class Backbone(nn.Module):
     def _step(self, x_t: Tensor, state: State, episode_start_t: Tensor) -> tuple[Tensor, State]:
         raise NotImplementedError
 
+    def flops_per_action(self) -> int:
+        """Matmul FLOPs of one acting step for one row (see ``lanav.backbones.cost``)."""
+        raise NotImplementedError
+
     # ---- validation ------------------------------------------------------------
     def _check_x(self, x: Tensor, rank: int, what: str) -> None:
         if not isinstance(x, Tensor):
