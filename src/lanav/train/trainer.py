@@ -41,6 +41,24 @@ def derive_seed(*parts: int) -> int:
     return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(1)[0] & 0x7FFFFFFF)
 
 
+def limit_numba_threads() -> int:
+    """Run the simulator's numba-parallel kernels (the renderer) on ``LANAV_NUMBA_THREADS`` threads (default 1).
+
+    Why: between calls numba's OpenMP workers spin-wait, and in a process that also runs torch they
+    steal the cores torch needs; on this 2-core machine the policy's forward became ~10x slower
+    (measured: act 9 ms -> 0.8 ms per env step with one numba thread). Returns the count set (0: no numba).
+    """
+    import os
+
+    try:
+        import numba
+    except ImportError:  # pragma: no cover - numba is a dependency
+        return 0
+    n = max(1, min(int(os.environ.get("LANAV_NUMBA_THREADS", "1")), numba.config.NUMBA_NUM_THREADS))
+    numba.set_num_threads(n)
+    return n
+
+
 def resolve_device(name: str, ctx: DistContext) -> torch.device:
     if name == "auto":
         return ctx.device if ctx.enabled else torch.device("cuda" if torch.cuda.is_available() else "cpu")
@@ -60,29 +78,9 @@ def default_make_env(cfg, num_envs: int, seed: int):
 
     root = default_dataset(cfg.data.root, style=cfg.data.style)
     dataset = EpisodeDataset(root, cfg.data.train_split)
-    kwargs: dict[str, Any] = dict(num_envs=num_envs, config=cfg.sim, seed=seed, shuffle=cfg.rollout.shuffle,
-                                  expert=cfg.dagger.expert)
-    reward = _env_reward_config(cfg)
-    if reward is not None:
-        kwargs["reward"] = reward
-    return OVONVectorEnv(dataset, **kwargs)
-
-
-def _env_reward_config(cfg):
-    """The env's RewardConfig built from ``cfg.ppo.reward`` (None when the env has no such option)."""
-    try:
-        from lanav.sim.types import RewardConfig as EnvReward  # the sim's own reward type, if it has one
-    except ImportError:
-        try:
-            from lanav.sim.rewards import RewardConfig as EnvReward
-        except ImportError:
-            return None
-    import dataclasses
-
-    names = {f.name for f in dataclasses.fields(EnvReward)}
-    r = cfg.ppo.reward
-    given = {k: getattr(r, k) for k in ("kind", "slack", "success", "collision", "distance_coef") if k in names}
-    return EnvReward(**given)
+    # the env reads the trainer-style reward options (kind, slack, success, collision, distance_coef)
+    return OVONVectorEnv(dataset, num_envs=num_envs, config=cfg.sim, seed=seed, shuffle=cfg.rollout.shuffle,
+                         expert=cfg.dagger.expert, reward=cfg.ppo.reward)
 
 
 @dataclass
@@ -120,6 +118,7 @@ class Trainer:
         self.ckpt_root = self.out / "checkpoints"
         if cfg.num_threads > 0:
             torch.set_num_threads(cfg.num_threads)
+        limit_numba_threads()
         if cfg.deterministic_torch:
             torch.use_deterministic_algorithms(True)
         self.device = resolve_device(cfg.device, self.ctx)

@@ -1,0 +1,128 @@
+"""Training throughput: env steps/s of DAgger and PPO updates and where an iteration's time goes.
+
+    python benchmarks/bench_train.py                       # cpu preset + paper dims (l=100, 500), table + JSON
+    python benchmarks/bench_train.py --cases cpu --updates 3 --json out.json
+    python benchmarks/bench_train.py --fake-env            # the corridor stand-in env (no simulator cost)
+
+Cases (offline encoders everywhere: the trainable CNN and cached MiniLM text):
+    cpu          the cpu preset as is
+    paper_l100   paper dims: d=512, 4 layers, 32 envs, context = rollout length l = 100
+    paper_l500   the same with l = 500
+Each case runs ``--warmup`` untimed updates then ``--updates`` timed ones per stage, from a fresh
+trainer (the default dataset is generated first if needed, outside the timing). Columns: env
+steps/s, and shares of the iteration in simulation (env.step), the expert (DAgger labels), encoders
+(encode_obs: text cache, frozen features), policy forward while acting, and in the update the
+forward (backbone.forward over [rows, l], the chunked form), backward, gradient all-reduce and
+optimiser. The target is simulation < 20% of an iteration.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+CASES = {
+    "cpu": [],
+    "paper_l100": ["model.d_model=512", "model.n_layers=4", "rollout.num_envs=32", "model.context_length=100",
+                   "model.cnn.out_dim=256", "model.cnn.channels=[32, 64, 64]"],
+    "paper_l500": ["model.d_model=512", "model.n_layers=4", "rollout.num_envs=32", "model.context_length=500",
+                   "model.cnn.out_dim=256", "model.cnn.channels=[32, 64, 64]"],
+}
+PHASES = ("sim", "expert", "encoders", "act", "forward", "backward", "allreduce", "optimizer")
+
+
+def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: int, fake_env: bool,
+             bf16: bool, backbone: str) -> dict:
+    from lanav.config import load_config
+    from lanav.train.trainer import Trainer
+
+    extra = [f"model.backbone={backbone}", f"stages=[{stage}]", "eval.interval_steps=0", "checkpoint.interval_steps=0",
+             "logging.tensorboard=false", "logging.progress=false", f"bf16={str(bf16).lower()}",
+             "dagger.total_steps=1000000000", "ppo.total_steps=1000000000",
+             "ppo.critic_warmup_start=0", "ppo.critic_update_start=0", "ppo.actor_warmup_start=0", "ppo.actor_update_start=0"]
+    cfg = load_config("cpu", overrides + extra)
+    kw = {}
+    if fake_env:
+        from lanav.train.fake_env import CorridorVectorEnv
+
+        kw["make_env"] = lambda c, n, seed: CorridorVectorEnv(n, length=9, max_steps=c.sim.max_steps, size=c.sim.width, seed=seed)
+    with tempfile.TemporaryDirectory() as out:
+        tr = Trainer(cfg, out_dir=out, **kw)
+        opt = tr.make_optimizer(stage)
+        n_updates = tr.stage_updates(stage)
+        tr._start_segment(0, 0)
+        for u in range(warmup):
+            tr._one_update(stage, opt, u, n_updates)
+        tr.timings.clear()
+        tr.collector.timings.clear()
+        t0 = time.perf_counter()
+        for u in range(updates):
+            tr._one_update(stage, opt, warmup + u, n_updates)
+        total = time.perf_counter() - t0
+        tr.close()
+    t = dict(tr.collector.timings)
+    t.update({k: tr.timings.get(k, 0.0) for k in ("forward", "backward", "allreduce", "optimizer")})
+    steps = updates * tr.steps_per_update
+    row = {"case": name, "stage": stage, "backbone": backbone, "bf16": bf16, "num_envs": tr.N, "rollout_length": tr.T,
+           "d_model": cfg.model.d_model, "n_layers": cfg.model.n_layers, "resolution": f"{cfg.sim.width}x{cfg.sim.height}",
+           "updates": updates, "env_steps": steps, "seconds": total, "steps_per_s": steps / total,
+           "params": sum(p.numel() for p in tr.policy.parameters() if p.requires_grad), "fake_env": fake_env}
+    for k in PHASES:
+        row[f"share_{k}"] = t.get(k, 0.0) / total
+    row["share_other"] = 1.0 - sum(row[f"share_{k}"] for k in PHASES)
+    return row
+
+
+def print_table(rows: list[dict]) -> None:
+    cols = ["case", "stage", "N", "l", "steps/s"] + [p[:7] for p in PHASES] + ["other"]
+    print(" ".join(f"{c:>10}" for c in cols))
+    for r in rows:
+        vals = [r["case"], r["stage"], r["num_envs"], r["rollout_length"], f"{r['steps_per_s']:.0f}"]
+        vals += [f"{100 * r[f'share_{p}']:.1f}%" for p in PHASES] + [f"{100 * r['share_other']:.1f}%"]
+        print(" ".join(f"{v:>10}" for v in vals), flush=True)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
+    ap.add_argument("--stages", nargs="+", default=["dagger", "ppo"], choices=["dagger", "ppo"])
+    ap.add_argument("--updates", type=int, default=2)
+    ap.add_argument("--warmup", type=int, default=1)
+    ap.add_argument("--backbone", default="wsla")
+    ap.add_argument("--bf16", action="store_true", help="also run every case with bf16 autocast")
+    ap.add_argument("--fake-env", action="store_true")
+    ap.add_argument("--threads", type=int, default=0, help="torch threads (0: leave the default)")
+    ap.add_argument("--json", default="benchmarks/bench_train.json")
+    args = ap.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    if not args.fake_env:
+        from lanav.sim.dataset import default_dataset
+
+        default_dataset()  # generate outside the timing
+    rows = []
+    for name in args.cases:
+        for stage in args.stages:
+            for bf16 in ([False, True] if args.bf16 else [False]):
+                print(f"... {name} {stage} bf16={bf16}", file=sys.stderr, flush=True)
+                rows.append(run_case(name, CASES[name], stage, args.updates, args.warmup, args.fake_env, bf16, args.backbone))
+                print_table(rows[-1:])
+    print()
+    print_table(rows)
+    meta = {"torch": torch.__version__, "threads": torch.get_num_threads(), "machine": platform.machine(),
+            "processor": platform.processor(), "note": "2 CPU cores shared with other jobs: timings are pessimistic"}
+    Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.json).write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
+    print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
