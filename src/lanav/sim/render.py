@@ -163,12 +163,13 @@ class _TableSet:
         with np.errstate(divide="ignore"):
             inv_te = np.where(np.abs(te) > 1e-12, 1.0 / np.where(te == 0, 1.0, te), 1e12)
         # floor distance and its shade depend on the pixel only (fixed camera height): precomputed
-        floor_shade = np.where(te < 0, 1.0 / (1.0 + self.shade_k * (-self.camera_height) * inv_te), 0.0)
+        tfloor = np.where(te < 0, -self.camera_height * inv_te, 0.0)
+        floor_shade = np.where(te < 0, 1.0 / (1.0 + self.shade_k * tfloor), 0.0)
         self.arrays = (
             np.array(fan_off, np.int64), np.concatenate([t.fan_sin for t in self._tables]),
             np.concatenate([t.fan_cos for t in self._tables]), ptr.astype(np.int64),
             np.concatenate([t.pix for t in self._tables]), te, inv_te,
-            np.concatenate([t.pix_inv_hn for t in self._tables]), floor_shade,
+            np.concatenate([t.pix_inv_hn for t in self._tables]), tfloor, floor_shade,
         )
         self.max_fans = max(t.num_fans for t in self._tables)
 
@@ -332,25 +333,23 @@ def _u8(v):
     return np.uint8(v)
 
 
-@nb.njit(cache=True)
-def _put(rgb, q3, r, g, b, s):
-    rgb[q3] = _u8(r * s)
-    rgb[q3 + 1] = _u8(g * s)
-    rgb[q3 + 2] = _u8(b * s)
-
-
 @nb.njit(cache=True, parallel=True, fastmath={"nsz", "arcp", "contract", "afn"})
 def render_flat(kind, top, bottom, mat, floor_mat, rgb1, rgb2, pattern, home_off, home_nz, home_nx, home_cell,
-                home_wall, env_home, env_x, env_z, env_heading, env_table, cam_h, tab_fan_off, fan_sin, fan_cos,
-                fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, pix_floor_shade, max_fans, rgb, depth, want_depth,
-                mask, active, ceil_rgb, void_rgb, shade_k, period):
+                home_wall, env_home, env_x, env_z, env_sin, env_cos, env_table, cam_h, tab_fan_off, fan_sin, fan_cos,
+                fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, pix_tfloor, pix_floor_shade, max_fans, rgb, depth,
+                want_depth, mask, active, ceil_rgb, void_rgb, shade_k, period):
     """Render N envs in one call (see the module doc for the method).
 
-    Homes: the :class:`HomeAtlas` arrays; envs: env_home/env_table int64 [N], env_x/env_z/env_heading
-    float64 [N], active bool [N] (inactive envs get black frames); tables: the concatenated
-    :class:`CameraTable` arrays (+ per-pixel 1/tan(elevation) and floor shade). Writes rgb uint8
-    [N*H*W*3] (flat) and depth float32 [N*H*W] (if want_depth). ``mask`` uint8 [N, H*W] marks pixels
-    drawn by floating spans; it must be all zero on entry and is left all zero. Parallel over
+    Homes: the :class:`HomeAtlas` arrays; envs: env_home/env_table int64 [N], env_x/env_z and the
+    sine/cosine of the heading env_sin/env_cos float64 [N], active bool [N] (inactive envs get black
+    frames); tables: the concatenated :class:`CameraTable` arrays (+ per-pixel 1/tan(elevation),
+    floor distance and floor shade). Writes rgb uint8 [N*H*W*3] (flat) and depth float32 [N*H*W]
+    (if want_depth). ``mask`` uint8 [N, H*W] marks pixels drawn by floating spans; it must be all
+    zero on entry and is left all zero.
+
+    Floor and ceiling pixels are drawn lazily, when a floor-standing solid's face (or the void)
+    bounds them, so the march through empty floor cells does no pixel work. Everything is inline
+    (no helper takes an array: numba would reference-count it on every call). Parallel over
     (env, fan) pairs.
     """
     N = env_x.shape[0]
@@ -378,6 +377,7 @@ def render_flat(kind, top, bottom, mat, floor_mat, rgb1, rgb2, pattern, home_off
         if k1 <= k0:
             continue
         base = fan_ptr[f0]           # the table's first pixel: mask index = k - base
+        nP = n * P
         h = env_home[n]
         off = home_off[h]
         nz = home_nz[h]
@@ -386,12 +386,13 @@ def render_flat(kind, top, bottom, mat, floor_mat, rgb1, rgb2, pattern, home_off
         wh = home_wall[h]
         x0 = env_x[n]
         z0 = env_z[n]
-        th = env_heading[n]
+        sth = env_sin[n]
+        cth = env_cos[n]
         # world direction of the fan: the forward (-sin th, -cos th) rotated right by the azimuth
         sa = fan_sin[gf]
         ca = fan_cos[gf]
-        dx = -math.sin(th) * ca + math.cos(th) * sa
-        dz = -math.cos(th) * ca - math.sin(th) * sa
+        dx = -sth * ca + cth * sa
+        dz = -cth * ca - sth * sa
         lo = k0          # pixels [k0, lo) are drawn (bottom front)
         hi = k1          # pixels [hi, k1) are drawn (top front)
         floating = False  # any pixel drawn out of the fronts (then ``mask`` is consulted)
@@ -430,171 +431,194 @@ def render_flat(kind, top, bottom, mat, floor_mat, rgb1, rgb2, pattern, home_off
         t_in = 0.0
         side = 0         # 0: entered through an x boundary (face normal along x), 1: through a z boundary
         for _ in range(4 * (nz + nx) + 8):
-            if i < 0 or j < 0 or i >= nz or j >= nx:
-                break
+            # what is in this cell: 0 nothing (floor), 1 a solid, 2 the void
+            event = 2
+            ci = 0
+            bt = 0.0
+            tp = 0.0
+            if i >= 0 and j >= 0 and i < nz and j < nx:
+                ci = off + i * nx + j
+                kd = kind[ci]
+                if kd == FLOOR:
+                    event = 0
+                elif kd != OUTSIDE:
+                    bt = bottom[ci]
+                    tp = top[ci]
+                    event = 1 if tp > bt else 0
             if tmx < tmz:
                 t_out = tmx
                 nside = 0
             else:
                 t_out = tmz
                 nside = 1
-            if t_out < 1e-6:
-                t_out = 1e-6
-            ci = off + i * nx + j
-            kd = kind[ci]
-            if kd == OUTSIDE:
-                break
-            bt = 0.0
-            tp = 0.0
-            solid = kd != FLOOR
-            if solid:
-                bt = bottom[ci]
-                tp = top[ci]
-                if tp <= bt:
-                    solid = False
-            if solid:
+            if event != 0:
                 tin = t_in if t_in > 1e-4 else 1e-4
-                m = mat[ci]
-                pat = pattern[m]
-                fshade = (FACE_X_SHADE if side == 0 else FACE_Z_SHADE) / (1.0 + shade_k * tin)
-                # the front face has one shade: its two colours as bytes
-                a_r = _u8(rgb1[m, 0] * fshade)
-                a_g = _u8(rgb1[m, 1] * fshade)
-                a_b = _u8(rgb1[m, 2] * fshade)
-                b_r = _u8(rgb2[m, 0] * fshade)
-                b_g = _u8(rgb2[m, 1] * fshade)
-                b_b = _u8(rgb2[m, 2] * fshade)
-                u_face = (z0 + dz * tin) if side == 0 else (x0 + dx * tin)
-                vband = _band(u_face, period)
-                te_face_lo = (bt - ch) / tin
-                te_face_hi = (tp - ch) / tin
-                if bt <= 1e-6:
-                    # floor-standing: the face extends the bottom front
-                    while lo < hi and pix_te[lo] <= te_face_hi:
+                if t_out < tin:
+                    t_out = tin
+                if event == 2 or bt <= 1e-6:
+                    # the floor up to here (a floor-standing solid's foot, or the void): each pixel
+                    # looks up the floor material of the cell where its ray meets the floor
+                    te_end = -ch / tin
+                    while lo < hi and pix_te[lo] <= te_end:
                         if not (floating and mask[n, lo - base] != 0):
+                            t = pix_tfloor[lo]
+                            px = x0 + dx * t
+                            pz = z0 + dz * t
+                            fj = int(px / c)
+                            fi = int(pz / c)
+                            fj = 0 if fj < 0 else (nx - 1 if fj >= nx else fj)
+                            fi = 0 if fi < 0 else (nz - 1 if fi >= nz else fi)
+                            fm = floor_mat[off + fi * nx + fj]
+                            s = pix_floor_shade[lo]
+                            fp = pattern[fm]
                             p = pix[lo]
-                            q3 = (n * P + p) * 3
-                            if pat == 0:
-                                sel = 0
-                            elif pat == 2:
-                                sel = vband
+                            q3 = (nP + p) * 3
+                            if fp != 0 and _pick(fp, pz, px, period):
+                                rgb[q3] = _u8(rgb2[fm, 0] * s)
+                                rgb[q3 + 1] = _u8(rgb2[fm, 1] * s)
+                                rgb[q3 + 2] = _u8(rgb2[fm, 2] * s)
                             else:
-                                sel = _band(ch + pix_te[lo] * tin, period)
-                                if pat == 3:
-                                    sel ^= vband
-                            if sel:
-                                rgb[q3 + 0] = b_r
-                                rgb[q3 + 1] = b_g
-                                rgb[q3 + 2] = b_b
-                            else:
-                                rgb[q3 + 0] = a_r
-                                rgb[q3 + 1] = a_g
-                                rgb[q3 + 2] = a_b
+                                rgb[q3] = _u8(rgb1[fm, 0] * s)
+                                rgb[q3 + 1] = _u8(rgb1[fm, 1] * s)
+                                rgb[q3 + 2] = _u8(rgb1[fm, 2] * s)
                             if want_depth:
-                                depth[n * P + p] = tin * pix_inv_hn[lo]
+                                depth[nP + p] = t * pix_inv_hn[lo]
                         lo += 1
-                    if tp < ch:
-                        # its top, seen from above, up to the far edge
-                        te_top = (tp - ch) / t_out
-                        while lo < hi and pix_te[lo] <= te_top:
+                full = event == 2
+                if event == 1:
+                    m = mat[ci]
+                    pat = pattern[m]
+                    fshade = (FACE_X_SHADE if side == 0 else FACE_Z_SHADE) / (1.0 + shade_k * tin)
+                    # the front face has one shade: its two colours as bytes
+                    a_r = _u8(rgb1[m, 0] * fshade)
+                    a_g = _u8(rgb1[m, 1] * fshade)
+                    a_b = _u8(rgb1[m, 2] * fshade)
+                    b_r = _u8(rgb2[m, 0] * fshade)
+                    b_g = _u8(rgb2[m, 1] * fshade)
+                    b_b = _u8(rgb2[m, 2] * fshade)
+                    u_face = (z0 + dz * tin) if side == 0 else (x0 + dx * tin)
+                    vband = _band(u_face, period)
+                    te_face_lo = (bt - ch) / tin
+                    te_face_hi = (tp - ch) / tin
+                    if bt <= 1e-6:
+                        # floor-standing: the face extends the bottom front
+                        while lo < hi and pix_te[lo] <= te_face_hi:
                             if not (floating and mask[n, lo - base] != 0):
                                 p = pix[lo]
-                                q3 = (n * P + p) * 3
-                                t = (tp - ch) * pix_inv_te[lo]
-                                s = TOP_SHADE / (1.0 + shade_k * t)
-                                sel = _pick(pat, z0 + dz * t, x0 + dx * t, period) if pat != 0 else 0
-                                if sel:
-                                    _put(rgb, q3, rgb2[m, 0], rgb2[m, 1], rgb2[m, 2], s)
+                                q3 = (nP + p) * 3
+                                if pat == 0:
+                                    sel = 0
+                                elif pat == 2:
+                                    sel = vband
                                 else:
-                                    _put(rgb, q3, rgb1[m, 0], rgb1[m, 1], rgb1[m, 2], s)
-                                if want_depth:
-                                    depth[n * P + p] = t * pix_inv_hn[lo]
-                            lo += 1
-                else:
-                    # raised solid: a floating span [underside or face bottom, top or face top]
-                    a = te_face_lo
-                    b = te_face_hi
-                    if tp < ch:
-                        b = (tp - ch) / t_out
-                    if bt > ch:
-                        a = (bt - ch) / t_out
-                    L = lo
-                    R = hi
-                    while L < R:                      # first pixel with te >= a
-                        mid = (L + R) >> 1
-                        if pix_te[mid] < a:
-                            L = mid + 1
-                        else:
-                            R = mid
-                    k = L
-                    while k < hi and pix_te[k] <= b:
-                        if not (floating and mask[n, k - base] != 0):
-                            p = pix[k]
-                            q3 = (n * P + p) * 3
-                            te = pix_te[k]
-                            if te < te_face_lo or te > te_face_hi:
-                                # underside (bottom above the eye) or top (below the eye)
-                                t = ((bt if te < te_face_lo else tp) - ch) * pix_inv_te[k]
-                                s = (UNDER_SHADE if te < te_face_lo else TOP_SHADE) / (1.0 + shade_k * t)
-                                sel = _pick(pat, z0 + dz * t, x0 + dx * t, period) if pat != 0 else 0
+                                    sel = _band(ch + pix_te[lo] * tin, period)
+                                    if pat == 3:
+                                        sel ^= vband
                                 if sel:
-                                    _put(rgb, q3, rgb2[m, 0], rgb2[m, 1], rgb2[m, 2], s)
-                                else:
-                                    _put(rgb, q3, rgb1[m, 0], rgb1[m, 1], rgb1[m, 2], s)
-                            else:
-                                t = tin
-                                if _pick(pat, ch + te * tin, u_face, period):
-                                    rgb[q3 + 0] = b_r
+                                    rgb[q3] = b_r
                                     rgb[q3 + 1] = b_g
                                     rgb[q3 + 2] = b_b
                                 else:
-                                    rgb[q3 + 0] = a_r
+                                    rgb[q3] = a_r
                                     rgb[q3 + 1] = a_g
                                     rgb[q3 + 2] = a_b
+                                if want_depth:
+                                    depth[nP + p] = tin * pix_inv_hn[lo]
+                            lo += 1
+                        if tp < ch:
+                            # its top, seen from above, up to the far edge
+                            te_top = (tp - ch) / t_out
+                            while lo < hi and pix_te[lo] <= te_top:
+                                if not (floating and mask[n, lo - base] != 0):
+                                    p = pix[lo]
+                                    q3 = (nP + p) * 3
+                                    t = (tp - ch) * pix_inv_te[lo]
+                                    s = TOP_SHADE / (1.0 + shade_k * t)
+                                    px = x0 + dx * t
+                                    pz = z0 + dz * t
+                                    if pat != 0 and _pick(pat, pz, px, period):
+                                        rgb[q3] = _u8(rgb2[m, 0] * s)
+                                        rgb[q3 + 1] = _u8(rgb2[m, 1] * s)
+                                        rgb[q3 + 2] = _u8(rgb2[m, 2] * s)
+                                    else:
+                                        rgb[q3] = _u8(rgb1[m, 0] * s)
+                                        rgb[q3 + 1] = _u8(rgb1[m, 1] * s)
+                                        rgb[q3 + 2] = _u8(rgb1[m, 2] * s)
+                                    if want_depth:
+                                        depth[nP + p] = t * pix_inv_hn[lo]
+                                lo += 1
+                        elif tp >= wh - 1e-6:
+                            full = True     # reaches the ceiling: nothing behind it is visible
+                    else:
+                        # raised solid: a floating span [underside or face bottom, top or face top]
+                        a = te_face_lo
+                        b = te_face_hi
+                        if tp < ch:
+                            b = (tp - ch) / t_out
+                        if bt > ch:
+                            a = (bt - ch) / t_out
+                        L = lo
+                        R = hi
+                        while L < R:                      # first pixel with te >= a
+                            mid = (L + R) >> 1
+                            if pix_te[mid] < a:
+                                L = mid + 1
+                            else:
+                                R = mid
+                        k = L
+                        while k < hi and pix_te[k] <= b:
+                            if not (floating and mask[n, k - base] != 0):
+                                p = pix[k]
+                                q3 = (nP + p) * 3
+                                te = pix_te[k]
+                                if te < te_face_lo or te > te_face_hi:
+                                    # underside (bottom above the eye) or top (below the eye)
+                                    t = ((bt if te < te_face_lo else tp) - ch) * pix_inv_te[k]
+                                    s = (UNDER_SHADE if te < te_face_lo else TOP_SHADE) / (1.0 + shade_k * t)
+                                    px = x0 + dx * t
+                                    pz = z0 + dz * t
+                                    if pat != 0 and _pick(pat, pz, px, period):
+                                        rgb[q3] = _u8(rgb2[m, 0] * s)
+                                        rgb[q3 + 1] = _u8(rgb2[m, 1] * s)
+                                        rgb[q3 + 2] = _u8(rgb2[m, 2] * s)
+                                    else:
+                                        rgb[q3] = _u8(rgb1[m, 0] * s)
+                                        rgb[q3 + 1] = _u8(rgb1[m, 1] * s)
+                                        rgb[q3 + 2] = _u8(rgb1[m, 2] * s)
+                                else:
+                                    t = tin
+                                    if _pick(pat, ch + te * tin, u_face, period):
+                                        rgb[q3] = b_r
+                                        rgb[q3 + 1] = b_g
+                                        rgb[q3 + 2] = b_b
+                                    else:
+                                        rgb[q3] = a_r
+                                        rgb[q3 + 1] = a_g
+                                        rgb[q3 + 2] = a_b
+                                if want_depth:
+                                    depth[nP + p] = t * pix_inv_hn[k]
+                                mask[n, k - base] = 1
+                            k += 1
+                        floating = True
+                if full:
+                    # a full-height solid or the void: the ceiling down to here, the void between
+                    te_end = ceil_h / tin
+                    while hi > lo and pix_te[hi - 1] > te_end:
+                        k = hi - 1
+                        if not (floating and mask[n, k - base] != 0):
+                            t = ceil_h * pix_inv_te[k]
+                            p = pix[k]
+                            q3 = (nP + p) * 3
+                            s = 0.95 / (1.0 + shade_k * t)
+                            rgb[q3] = _u8(cr * s)
+                            rgb[q3 + 1] = _u8(cg * s)
+                            rgb[q3 + 2] = _u8(cb * s)
                             if want_depth:
-                                depth[n * P + p] = t * pix_inv_hn[k]
-                            mask[n, k - base] = 1
-                        k += 1
-                    floating = True
-            if (not solid) or bt > 1e-6:
-                # the floor of this cell (under a raised solid too)
-                fm = floor_mat[ci]
-                fpat = pattern[fm]
-                fr1 = rgb1[fm, 0]
-                fg1 = rgb1[fm, 1]
-                fb1 = rgb1[fm, 2]
-                te_floor = -ch / t_out
-                while lo < hi and pix_te[lo] <= te_floor:
-                    if not (floating and mask[n, lo - base] != 0):
-                        p = pix[lo]
-                        q3 = (n * P + p) * 3
-                        s = pix_floor_shade[lo]
-                        sel = 0
-                        if fpat != 0:
-                            t = -ch * pix_inv_te[lo]
-                            sel = _pick(fpat, z0 + dz * t, x0 + dx * t, period)
-                        if sel:
-                            _put(rgb, q3, rgb2[fm, 0], rgb2[fm, 1], rgb2[fm, 2], s)
-                        else:
-                            _put(rgb, q3, fr1, fg1, fb1, s)
-                        if want_depth:
-                            depth[n * P + p] = -ch * pix_inv_te[lo] * pix_inv_hn[lo]
-                    lo += 1
-            if (not solid) or tp < wh - 1e-6:
-                # the ceiling above this cell
-                te_ceil = ceil_h / t_out
-                while hi > lo and pix_te[hi - 1] > te_ceil:
-                    k = hi - 1
-                    if not (floating and mask[n, k - base] != 0):
-                        p = pix[k]
-                        q3 = (n * P + p) * 3
-                        t = ceil_h * pix_inv_te[k]
-                        _put(rgb, q3, cr, cg, cb, 0.95 / (1.0 + shade_k * t))
-                        if want_depth:
-                            depth[n * P + p] = t * pix_inv_hn[k]
-                    hi -= 1
-            if lo >= hi:
-                break
+                                depth[nP + p] = t * pix_inv_hn[k]
+                        hi -= 1
+                    break
+                if lo >= hi:
+                    break
             # next cell
             t_in = t_out
             side = nside
@@ -604,16 +628,16 @@ def render_flat(kind, top, bottom, mat, floor_mat, rgb1, rgb2, pattern, home_off
             else:
                 i += si
                 tmz += tdz
-        # the void (outside the home or the grid) takes the pixels left between the fronts
+        # pixels left between the fronts (the void; normally none)
         for k in range(lo, hi):
             if not (floating and mask[n, k - base] != 0):
                 p = pix[k]
-                q3 = (n * P + p) * 3
-                rgb[q3 + 0] = _u8(void_rgb[0])
+                q3 = (nP + p) * 3
+                rgb[q3] = _u8(void_rgb[0])
                 rgb[q3 + 1] = _u8(void_rgb[1])
                 rgb[q3 + 2] = _u8(void_rgb[2])
                 if want_depth:
-                    depth[n * P + p] = MAX_DEPTH
+                    depth[nP + p] = MAX_DEPTH
         if floating:
             for k in range(k0, k1):
                 mask[n, k - base] = 0
@@ -658,11 +682,12 @@ class Renderer:
         if active is None:
             active = np.ones(n, np.bool_)
         a = self.atlas
-        (fan_off, fan_sin, fan_cos, fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, floor_shade) = self.tables.arrays
+        (fan_off, fan_sin, fan_cos, fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, tfloor, floor_shade) = self.tables.arrays
         render_flat(a.kind, a.top, a.bottom, a.mat, a.floor_mat, a.rgb1, a.rgb2, a.pattern, a.off, a.nz, a.nx,
                     a.cell, a.wall_h, np.asarray(env_home, np.int64), np.asarray(x, np.float64),
-                    np.asarray(z, np.float64), np.asarray(heading, np.float64), tab, float(cfg.camera_height),
-                    fan_off, fan_sin, fan_cos, fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, floor_shade,
+                    np.asarray(z, np.float64), np.sin(np.asarray(heading, np.float64)),
+                    np.cos(np.asarray(heading, np.float64)), tab, float(cfg.camera_height),
+                    fan_off, fan_sin, fan_cos, fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, tfloor, floor_shade,
                     int(self.tables.max_fans), rgb,
                     depth, bool(cfg.depth), filled, np.asarray(active, np.bool_), self._ceil, self._void,
                     SHADE_PER_M, PATTERN_PERIOD)
