@@ -62,20 +62,15 @@ def test_round_trip_write_read_equal(tiny, tmp_path):
         ds = EpisodeDataset(tiny, s)
         assert len(ds) == 6 and all(e.split == s for e in ds.episodes)
         homes = {sid: ds.home(sid) for sid in ds.scene_ids}
-        rec = json.loads((tiny / "scenes" / ds.scene_ids[0]).read_text())
-        from lanav.sim.homes import ObjectSpec
-        from lanav.sim.types import Appearance
-
-        specs = {ds.scene_ids[0]: [ObjectSpec(o["category"], Appearance(**{k: tuple(v) if isinstance(v, list) else v
-                                                                          for k, v in o["appearance"].items()}),
-                                              tuple(o["rooms"]), o["count"]) for o in rec["objects"]]}
-        dsmod.write_split(tmp_path, s, {sid: ds.episodes_of(sid) for sid in ds.scene_ids}, homes, specs)
+        # the agreed signature: homes carry the specs they were generated from
+        dsmod.write_split(tmp_path, s, {sid: ds.episodes_of(sid) for sid in ds.scene_ids}, homes)
         again = EpisodeDataset(tmp_path, s)
         assert again.episodes == ds.episodes
         # the rewritten content file is byte-identical (deterministic writer)
         assert _content(tmp_path, s).read_bytes() == _content(tiny, s).read_bytes()
         h2 = again.home(again.scene_ids[0])
         assert dsmod.home_checksum(h2) == dsmod.home_checksum(homes[ds.scene_ids[0]])
+        assert (tmp_path / "scenes" / ds.scene_ids[0]).read_text() == (tiny / "scenes" / ds.scene_ids[0]).read_text()
 
 
 def test_hm3d_disk_names_and_split_aliases(tiny, tmp_path):

@@ -134,14 +134,26 @@ def home_checksum(home: Home) -> str:
     return h.hexdigest()[:16]
 
 
-def home_record(home: Home, specs: Sequence) -> dict:
-    """The small JSON that regenerates ``home`` (see the module docstring)."""
+def spec_records(specs: Sequence) -> list[dict]:
+    return [{"category": s.category, "appearance": asdict(s.appearance), "rooms": list(s.rooms), "count": int(s.count)}
+            for s in specs]
+
+
+def home_record(home: Home, specs: Sequence | None = None) -> dict:
+    """The small JSON that regenerates ``home`` (see the module docstring). ``specs``: the
+    ObjectSpecs it was generated from (default: ``home.generation_info["object_specs"]``, which
+    lanav.sim.episodes and the loader record)."""
+    if specs is not None:
+        objects = spec_records(specs)
+    elif "object_specs" in home.generation_info:
+        objects = home.generation_info["object_specs"]
+    else:
+        raise ValueError(f"home {home.home_id!r}: its object specs are unknown (pass specs=...); they are needed "
+                         "to regenerate it")
     return {
         "format": HOME_FORMAT, "home_id": home.home_id, "style": home.style, "seed": int(home.seed),
         "agent_radius": float(home.agent_radius), "cell_size": float(home.cell_size),
-        "vocab_hash": vocab.VOCAB_HASH, "checksum": home_checksum(home),
-        "objects": [{"category": s.category, "appearance": asdict(s.appearance), "rooms": list(s.rooms), "count": int(s.count)}
-                    for s in specs],
+        "vocab_hash": vocab.VOCAB_HASH, "checksum": home_checksum(home), "objects": objects,
     }
 
 
@@ -149,7 +161,7 @@ def write_split(root: str | Path, split: str, episodes_by_scene: dict[str, list[
                 specs: dict[str, Sequence] | None = None) -> Path:
     """Write one split in OVON-v1 layout under ``root`` (our split names as folder names) and the
     home files under ``root/scenes``. ``specs``: scene_id -> the ObjectSpecs the home was generated
-    from (default: rebuilt from the home's objects is impossible, so required for embedded homes).
+    from (default: ``home.generation_info["object_specs"]``, recorded by generation and loading).
     Returns the split folder."""
     if split not in SPLITS:
         raise ValueError(f"unknown split {split!r}; expected one of {SPLITS}")
@@ -162,12 +174,10 @@ def write_split(root: str | Path, split: str, episodes_by_scene: dict[str, list[
                 raise ValueError(f"episode {e.episode_id!r} has scene_id {e.scene_id!r} but is filed under {sid!r}")
         _write_json_gz(d / "content" / f"{scene_basename(sid)}.json.gz", episodes_to_json(eps))
     for sid, home in homes.items():
-        if specs is None or sid not in specs:
-            raise ValueError(f"write_split needs the object specs of home {sid!r} to store it")
         p = root / "scenes" / sid
         p.parent.mkdir(parents=True, exist_ok=True)
         tmp = p.with_name(p.name + f".tmp{os.getpid()}")
-        tmp.write_text(json.dumps(home_record(home, specs[sid]), indent=1))
+        tmp.write_text(json.dumps(home_record(home, (specs or {}).get(sid)), indent=1))
         os.replace(tmp, p)
     return d
 
@@ -326,6 +336,7 @@ def _home_from_record(rec: dict, path: Path) -> Home:
             raise DatasetError(path, f"malformed object spec: {e}", None, f"objects[{k}]") from e
     home = generate_home(rec["style"], int(rec["seed"]), specs, agent_radius=float(rec["agent_radius"]),
                          cell_size=float(rec["cell_size"]))
+    home.generation_info["object_specs"] = spec_records(specs)
     got = home_checksum(home)
     if got != rec["checksum"]:
         raise DatasetError(path, f"regenerated home differs from the stored one (checksum {got} != {rec['checksum']}): "

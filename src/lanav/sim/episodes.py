@@ -38,7 +38,7 @@ import hashlib
 import math
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -421,6 +421,10 @@ def generate_split(split: str, num_homes: int, episodes_per_home: int, style: st
         hs = home_seed(seed, style, split, h)
         specs = object_specs(split, hs, rules)
         home = generate_home(style, hs, specs, agent_radius=config.agent_radius)
+        # what regenerates it (lanav.sim.dataset stores this beside the episodes)
+        home.generation_info["object_specs"] = [
+            {"category": s.category, "appearance": asdict(s.appearance), "rooms": list(s.rooms), "count": int(s.count)}
+            for s in specs]
         sid = scene_id_for(split, home)
         goals = goals_for_home(home, config, rules, out.stats)
         eps = sample_episodes(home, sid, split, goals, episodes_per_home, hs, rules, out.stats)
