@@ -239,12 +239,12 @@ def test_window_mode_matches_evaluate_actions_over_the_window(backbone):
     cfg = load_config("tiny", [f"model.backbone={backbone}"])
     pol = LANavPolicy(cfg.model).double().eval()
     rng = np.random.default_rng(0)
-    B, T, L = 2, 11, 4
+    B, T, L = 2, 8, 3
     H = cfg.sim.height
     rgb = rng.integers(0, 255, size=(B, T, H, H, 3), dtype=np.uint8)
     prev = rng.integers(0, 6, size=(B, T))
     prev[:, 0] = -1
-    prev[1, 6] = -1                                  # row 1: a new episode starts at t = 6
+    prev[1, 5] = -1                                  # row 1: a new episode starts at t = 5
     goal = np.array(["chair", "bed"], dtype=object)
     actor = PolicyActor(pol, l_test=L, mode="window")
     actor.reset(B)

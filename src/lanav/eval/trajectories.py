@@ -111,10 +111,11 @@ def run_paired(actor_a: Any, actor_b: Any, dataset: Any, split: str, keys: Seque
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     files = []
-    for k in keys:
+    for n, k in enumerate(keys):
         ep = by_key[k]
         img = paired_map(dataset.home(ep.scene_id), ep, ra.paths[k], rb.paths[k], names, rec_a[k], rec_b[k], scale)
-        f = out / f"paired_{split}_{k.replace('::', '_').replace('/', '-')}.png"
+        scene = Path(str(ep.scene_id)).name.split(".")[0]
+        f = out / f"paired_{split}_{n:02d}_{scene}_ep{ep.episode_id}.png"
         Image.fromarray(img).save(f)
         files.append(f)
     return files
