@@ -48,7 +48,7 @@ class StudyConfig:
     seeds: tuple[int, ...] = (0, 1)
     train_steps: int = 40_000             # DAgger env steps per training run
     ppo_steps: int = 0                    # PPO env steps per run after DAgger (0: DAgger only)
-    eval_episodes: int = 40               # per split (the first N of each split: every policy sees the same ones)
+    eval_episodes: int = 30               # per split (the first N of each split: every policy sees the same ones)
     eval_num_envs: int = 8
     eval_max_steps: int | None = None     # None: the preset's episode cap
     memory_l: tuple[int, int] = (1, 100)  # Transformer windows compared at the same budget and rollout length
