@@ -221,3 +221,16 @@ def test_bad_inputs_raise():
         ops.chunk_gated_delta_rule(q, k, v, g, beta, cu_seqlens=torch.tensor([0, 6]))
     with pytest.raises(ValueError, match="chunk_size"):
         ops.chunk_gated_delta_rule(q, k, v, g, beta, chunk_size=0)
+
+
+def test_extreme_decays_stay_finite_and_exact_fp32():
+    """Very strong decays (g down to -80 per token: exp(G) underflows inside a chunk) and no decay mixed."""
+    q, k, v, g, beta, h0, es = make(B=2, T=150, dtype=torch.float32, seed=13)
+    g = g.clone()
+    g[:, 20:60] = -80.0
+    g[:, 60:100] = 0.0
+    o_ref, s_ref = ops.fused_recurrent_gated_delta_rule(q, k, v, g, beta, initial_state=h0, output_final_state=True,
+                                                        episode_start=es)
+    o, s = ops.chunk_gated_delta_rule(q, k, v, g, beta, initial_state=h0, output_final_state=True, episode_start=es)
+    assert torch.isfinite(o).all() and torch.isfinite(s).all()
+    assert rel(o, o_ref) < 1e-5 and rel(s, s_ref) < 1e-5

@@ -68,10 +68,11 @@ def _forms(chunk_size: int):
 
 def run_kernel_bench(B: int = 8, T: int = 512, H: int = 4, K: int = 128, V: int = 128, repeats: int = 3,
                      device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32, chunk_size: int = 64,
-                     threads: int | None = None) -> list[dict]:
+                     threads: int | None = None, progress: Callable[[str], None] | None = None) -> list[dict]:
     """Time forward + backward of each form; returns one dict per form:
     {"form", "B", "T", "H", "K", "V", "dtype", "device", "threads", "ms", "x_vs_ours"} (+ "note" if skipped).
-    ``threads`` sets torch's intra-op threads for the run (restored afterwards); None keeps the current setting."""
+    ``threads`` sets torch's intra-op threads for the run (restored afterwards); None keeps the current setting.
+    ``progress`` (optional) is called with a short line after each form (the forms take seconds to minutes)."""
     device = torch.device(device)
     old_threads = torch.get_num_threads()
     if threads is not None:
@@ -85,6 +86,8 @@ def run_kernel_bench(B: int = 8, T: int = 512, H: int = 4, K: int = 128, V: int 
             rows.append({"form": name, "B": B, "T": T, "H": H, "K": K, "V": V, "dtype": str(dtype).replace("torch.", ""),
                          "device": device.type, "threads": torch.get_num_threads(), "chunk_size": chunk_size,
                          "ms": round(ms, 3)})
+            if progress is not None:
+                progress(f"[{len(rows)}/{len(forms)}] {name}: {ms:.1f} ms")
         ours = rows[0]["ms"]
         for r in rows:
             r["x_vs_ours"] = round(r["ms"] / ours, 2)
@@ -110,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m lanav.bench.kernels [--T 512 ...] [--json out.json]``: print the table, optionally write JSON."""
     import argparse
     import json
+    import sys
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     for name, default in (("B", 8), ("T", 512), ("H", 4), ("K", 128), ("V", 128), ("repeats", 3), ("chunk-size", 64)):
@@ -119,7 +123,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", default=None, help="write the rows to this JSON file")
     a = ap.parse_args(argv)
     rows = run_kernel_bench(B=a.B, T=a.T, H=a.H, K=a.K, V=a.V, repeats=a.repeats, device=a.device,
-                            chunk_size=a.chunk_size, threads=a.threads)
+                            chunk_size=a.chunk_size, threads=a.threads,
+                            progress=lambda line: print(line, file=sys.stderr, flush=True))
     print(format_rows(rows))
     if a.json:
         with open(a.json, "w") as f:

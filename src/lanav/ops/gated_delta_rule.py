@@ -10,7 +10,8 @@ Chunked form (chunk C; N chunks; per chunk, all chunks at once in batched matmul
     M_ij = [seg_i == seg_j] (same episode segment); f_i = [seg_i == 0] (token sees the entering state);
     l_j = [seg_j == seg_last] (token reaches the leaving state); c = [no start in chunk].
     D_ij = exp(G_i - G_j) for j <= i and M_ij, else 0 (masked in log space before exp: no inf).
-    A = strict_lower(diag(beta) K K^T * D);  (I + A) [U | W] = [beta V | beta K exp(G) f]   (UT transform)
+    A = strict_lower(diag(beta) K K^T * D);  [U | W] = (I + A)^-1 [beta V | beta K exp(G) f]   (UT transform;
+        the unit-lower inverse by batched block recursion, ``tri_inverse``)
     P = (Q K^T) * D;  Kd = K exp(G_last - G) l
 Then the only sequential part, two matmuls per chunk (S_n = state entering chunk n):
     V'_n = U_n - W_n S_n;   S_{n+1} = c exp(G_last) S_n + Kd_n^T V'_n
@@ -27,17 +28,17 @@ import torch
 from torch import Tensor
 
 from lanav.ops import backend
-from lanav.ops.tri_inverse import unit_lower_inverse
 from lanav.ops.checks import check_gate, check_qkv, check_state
 from lanav.ops.segments import (ChunkSegments, check_cu_seqlens, check_episode_start, chunk_segments, pack_cu_seqlens,
                                 pad_time, unpack_cu_seqlens)
+from lanav.ops.tri_inverse import unit_lower_inverse
 
 
 def _work_dtype(x: Tensor) -> torch.dtype:
     return torch.promote_types(x.dtype, torch.float32)
 
 
-def _validate(q, k, v, g, beta, initial_state, episode_start, cu_seqlens, n_states=None):
+def _validate(q, k, v, g, beta, initial_state, episode_start, cu_seqlens):
     B, T, H, K, V = check_qkv(q, k, v)
     check_gate(g, "g", B, T, H, optional=True)
     check_gate(beta, "beta", B, T, H, optional=False)
