@@ -89,3 +89,12 @@ def test_cli_errors():
     with pytest.raises(SystemExit, match="unknown"):
         lanav_main(["bench", "backbones", "--backbones", "gru,lstm"])
     assert lanav_main(["bench"]) == 2  # no sub-benchmark: help, exit code 2
+
+
+def test_kernels_subcommand_passes_its_options(capsys):
+    from lanav.cli import build_parser
+
+    args = build_parser().parse_args(["bench", "kernels", "--T", "16", "--help"])
+    assert args.argv == ["--T", "16", "--help"]
+    rc = lanav_main(["bench", "kernels", "--B", "1", "--T", "16", "--H", "1", "--K", "8", "--V", "8", "--repeats", "1"])
+    assert rc == 0 and "lanav" in capsys.readouterr().out
