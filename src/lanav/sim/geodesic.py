@@ -268,6 +268,22 @@ def _dijkstra(nav, targets, cell, seed_radius, moves, lengths, ptr, check):
     cflat = np.empty(check.shape[0], np.int64)
     for c in range(check.shape[0]):
         cflat[c] = check[c, 0] * W + check[c, 1]
+    # open[v]: every cell within Chebyshev distance P of v is navigable, so every move from v is
+    # valid without testing the cells it crosses (most of a room's interior). Separable box test.
+    rows = np.zeros(H * W, np.bool_)
+    for i in range(H):
+        run = 0
+        for j in range(W):
+            run = run + 1 if navp[i * W + j] else 0
+            if run >= 2 * P + 1:
+                rows[i * W + j - P] = True
+    open_ = np.zeros(H * W, np.bool_)
+    for j in range(W):
+        run = 0
+        for i in range(H):
+            run = run + 1 if rows[i * W + j] else 0
+            if run >= 2 * P + 1:
+                open_[(i - P) * W + j] = True
     # Dial's bucket queue: bucket width w = the shortest move (one cell). A node in the current
     # bucket [k w, (k+1) w) cannot be improved by another node of that bucket (every move adds
     # >= w), and all earlier buckets are done, so each popped node is final: exact Dijkstra with
@@ -318,18 +334,19 @@ def _dijkstra(nav, targets, cell, seed_radius, moves, lengths, ptr, check):
                 continue
             done[v] = True
             d = dist[v]
+            free = open_[v]
             for m in range(M):
                 u = v + mflat[m]
-                if not navp[u] or done[u]:
-                    continue
                 nd = d + mlen[m]
-                if nd >= dist[u]:
+                # (a done neighbour has dist <= d < nd, so this test also skips done cells)
+                if not navp[u] or nd >= dist[u]:
                     continue
                 ok = True
-                for c in range(ptr[m], ptr[m + 1]):
-                    if not navp[v + cflat[c]]:
-                        ok = False
-                        break
+                if not free:
+                    for c in range(ptr[m], ptr[m + 1]):
+                        if not navp[v + cflat[c]]:
+                            ok = False
+                            break
                 if ok:
                     dist[u] = nd
                     bk = int(nd / w)
