@@ -234,3 +234,15 @@ def test_extreme_decays_stay_finite_and_exact_fp32():
     o, s = ops.chunk_gated_delta_rule(q, k, v, g, beta, initial_state=h0, output_final_state=True, episode_start=es)
     assert torch.isfinite(o).all() and torch.isfinite(s).all()
     assert rel(o, o_ref) < 1e-5 and rel(s, s_ref) < 1e-5
+
+
+@pytest.mark.parametrize("T", [1, 2, 3, 5, 17])
+def test_short_sequences(T):
+    q, k, v, g, beta, h0, es = make(B=3, T=T, seed=T)
+    o_ref, s_ref = naive.naive_gated_delta_rule(q, k, v, g, beta, initial_state=h0, episode_start=es)
+    o, s = ops.chunk_gated_delta_rule(q, k, v, g, beta, initial_state=h0, output_final_state=True, episode_start=es)
+    assert rel(o, o_ref) < 1e-10 and rel(s, s_ref) < 1e-10
+    qp, kp = torch.nn.functional.elu(q) + 1, torch.nn.functional.elu(k) + 1
+    o_ref, _ = naive.naive_linear_attn(qp, kp, v, episode_start=es)
+    o, _ = ops.chunk_linear_attn(qp, kp, v, episode_start=es)
+    assert rel(o, o_ref) < 1e-10

@@ -99,7 +99,8 @@ def _chunk_torch(q, k, v, g, beta, scale, initial_state, episode_start, chunk_si
     V = v.shape[-1]
     out_dtype, dt = q.dtype, _work_dtype(q)
     scale = K ** -0.5 if scale is None else float(scale)
-    C = chunk_size
+    # Short calls (e.g. a few acting tokens) need no full chunk: the result does not depend on C, only the padding.
+    C = min(chunk_size, 1 << max(T - 1, 0).bit_length())
     N = -(-T // C)
     pad = N * C - T
 

@@ -60,7 +60,8 @@ def chunk_linear_attn(q: Tensor, k: Tensor, v: Tensor, scale: float | None = Non
         raise ValueError(f"chunk_size must be a positive int, got {chunk_size!r}")
     backend.record("chunk_linear_attn", backend.TORCH)
     scale = 1.0 if scale is None else float(scale)
-    C = chunk_size
+    # Short calls (e.g. a few acting tokens) need no full chunk: the result does not depend on C, only the padding.
+    C = min(chunk_size, 1 << max(T - 1, 0).bit_length())
     N = -(-T // C)
     pad = N * C - T
     W = vv.shape[-1]
