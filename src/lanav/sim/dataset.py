@@ -47,6 +47,7 @@ from lanav.sim.types import SPLIT_DIRS_ON_DISK, SPLITS, Appearance, Episode, Goa
 
 HOME_FORMAT = "lanav-home-v1"
 DATASET_TYPE = "OVON-v1"
+DATASET_VERSION = 1     # of what write_split writes (part of the default dataset's cache key)
 
 
 class DatasetError(ValueError):
@@ -459,8 +460,10 @@ def _source_hash() -> str:
     import lanav.sim.episodes as episodes_mod
     import lanav.sim.homes as homes_mod
 
-    h = hashlib.sha256(vocab.VOCAB_HASH.encode())
-    files = [Path(episodes_mod.__file__), Path(__file__)]
+    # (this file's own changes do not regenerate datasets; bump DATASET_VERSION when the written
+    # files change)
+    h = hashlib.sha256(f"{vocab.VOCAB_HASH}/{DATASET_VERSION}".encode())
+    files = [Path(episodes_mod.__file__)]
     files += sorted(Path(homes_mod.__file__).parent.glob("*.py"))
     files += [Path(homes_mod.__file__).parent.parent / "geodesic.py"]
     for p in files:

@@ -243,13 +243,14 @@ def view_points_for_object(home: Home, obj_index: int, config: SimConfig, rules:
         pts = np.stack([px[good], pz[good]], 1)
         vis = _visible(home, obj_index, pts, np.array([cx, cz]), o.elevation + o.height / 2)
         good[np.flatnonzero(good)] = vis
-    yaw = _yaw_towards(dx, dz)
-    return [
-        ViewPoint(position=(round(float(px[k]), 4), 0.0, round(float(pz[k]), 4)),
-                  rotation=tuple(round(v, 6) for v in yaw_quaternion(float(yaw[k]))),
-                  iou=round(float(frac[k]), 4), radius=rules.view_radius)
-        for k in np.flatnonzero(good)
-    ]
+    k = np.flatnonzero(good)
+    yaw = _yaw_towards(dx[k], dz[k])
+    # rounded in bulk (numpy) so the file values equal the in-memory ones after a JSON round trip
+    xs, zs = np.round(px[k], 4).tolist(), np.round(pz[k], 4).tolist()
+    qy, qw = np.round(np.sin(yaw / 2), 6).tolist(), np.round(np.cos(yaw / 2), 6).tolist()
+    ious = np.round(frac[k], 4).tolist()
+    return [ViewPoint(position=(xs[n], 0.0, zs[n]), rotation=(0.0, qy[n], 0.0, qw[n]), iou=ious[n],
+                      radius=rules.view_radius) for n in range(len(k))]
 
 
 def goals_for_home(home: Home, config: SimConfig = SimConfig(), rules: EpisodeRules = EpisodeRules(),
