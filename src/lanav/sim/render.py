@@ -52,6 +52,7 @@ UNDER_SHADE = 0.6              # undersides of raised solids
 CEILING_RGB = (0.92, 0.92, 0.90)
 VOID_RGB = (0.0, 0.0, 0.0)
 MAX_DEPTH = 50.0               # depth written for void pixels
+REFERENCE_WALL_HEIGHT = 2.5    # the ceiling height its distance shading is precomputed for
 FAN_PITCH = 0.5                # tilted cameras: fan spacing / centre pixel pitch (azimuth error <= 1/4 px)
 
 
@@ -164,12 +165,17 @@ class _TableSet:
             inv_te = np.where(np.abs(te) > 1e-12, 1.0 / np.where(te == 0, 1.0, te), 1e12)
         # floor distance and its shade depend on the pixel only (fixed camera height): precomputed
         tfloor = np.where(te < 0, -self.camera_height * inv_te, 0.0)
-        floor_shade = np.where(te < 0, 1.0 / (1.0 + self.shade_k * tfloor), 0.0)
+        floor_s16 = np.where(te < 0, np.rint(256.0 / (1.0 + self.shade_k * tfloor)), 0).astype(np.int32)
+        # the ceiling's shade, for a ceiling REFERENCE_WALL_HEIGHT high (walls of other heights keep
+        # exact geometry and depth; only this distance shading uses the reference)
+        tceil = np.where(te > 0, (REFERENCE_WALL_HEIGHT - self.camera_height) * inv_te, 0.0)
+        cs = 0.95 / (1.0 + self.shade_k * np.maximum(tceil, 0.0))
+        ceil_rgb = np.clip(np.rint(np.asarray(CEILING_RGB)[None, :] * 255.0 * cs[:, None]), 0, 255).astype(np.uint8)
         self.arrays = (
             np.array(fan_off, np.int64), np.concatenate([t.fan_sin for t in self._tables]),
             np.concatenate([t.fan_cos for t in self._tables]), ptr.astype(np.int64),
             np.concatenate([t.pix for t in self._tables]), te, inv_te,
-            np.concatenate([t.pix_inv_hn for t in self._tables]), tfloor, floor_shade,
+            np.concatenate([t.pix_inv_hn for t in self._tables]), tfloor, floor_s16, ceil_rgb.reshape(-1),
         )
         self.max_fans = max(t.num_fans for t in self._tables)
 
@@ -236,6 +242,8 @@ class HomeAtlas:
         self.nav = np.zeros(0, np.uint8)
         self.rgb1 = np.zeros((0, 3), np.float32)
         self.rgb2 = np.zeros((0, 3), np.float32)
+        self.rgb1u = np.zeros((0, 3), np.uint8)
+        self.rgb2u = np.zeros((0, 3), np.uint8)
         self.pattern = np.zeros(0, np.uint8)
 
     def __len__(self) -> int:
@@ -280,7 +288,7 @@ class HomeAtlas:
         c = nz * nx
         for name in ("kind", "top", "bottom", "mat", "floor_mat", "nav"):
             setattr(self, name, self._grow(getattr(self, name), n + c))
-        for name in ("rgb1", "rgb2", "pattern"):
+        for name in ("rgb1", "rgb2", "rgb1u", "rgb2u", "pattern"):
             setattr(self, name, self._grow(getattr(self, name), p + m))
         self.kind[n:n + c] = np.asarray(home.cells, np.uint8).reshape(-1)
         self.top[n:n + c] = np.asarray(home.heights, np.float32).reshape(-1)
@@ -290,6 +298,8 @@ class HomeAtlas:
         self.nav[n:n + c] = np.asarray(home.navigable, np.uint8).reshape(-1)
         self.rgb1[p:p + m] = np.clip(pal, 0.0, 1.0) * 255.0
         self.rgb2[p:p + m] = np.clip(sec, 0.0, 1.0) * 255.0
+        self.rgb1u[p:p + m] = np.rint(self.rgb1[p:p + m]).astype(np.uint8)
+        self.rgb2u[p:p + m] = np.rint(self.rgb2[p:p + m]).astype(np.uint8)
         self.pattern[p:p + m] = pat
         self.off = np.append(self.off, n)
         self.nz = np.append(self.nz, nz)
@@ -334,9 +344,9 @@ def _u8(v):
 
 
 @nb.njit(cache=True, parallel=True, fastmath={"nsz", "arcp", "contract", "afn"})
-def render_flat(kind, top, bottom, mat, floor_mat, rgb1, rgb2, pattern, home_off, home_nz, home_nx, home_cell,
+def render_flat(kind, top, bottom, mat, floor_mat, rgb1, rgb2, rgb1u, rgb2u, pattern, home_off, home_nz, home_nx, home_cell,
                 home_wall, env_home, env_x, env_z, env_sin, env_cos, env_table, cam_h, tab_fan_off, fan_sin, fan_cos,
-                fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, pix_tfloor, pix_floor_shade, max_fans, rgb, depth,
+                fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, pix_tfloor, pix_floor_s16, pix_ceil_rgb, max_fans, rgb, depth,
                 want_depth, mask, active, ceil_rgb, void_rgb, shade_k, period):
     """Render N envs in one call (see the module doc for the method).
 
@@ -398,9 +408,6 @@ def render_flat(kind, top, bottom, mat, floor_mat, rgb1, rgb2, pattern, home_off
         floating = False  # any pixel drawn out of the fronts (then ``mask`` is consulted)
         ch = cam_h
         ceil_h = wh - ch
-        cr = ceil_rgb[0]
-        cg = ceil_rgb[1]
-        cb = ceil_rgb[2]
         # DDA setup (distances t are horizontal metres along the fan)
         j = int(math.floor(x0 / c))
         i = int(math.floor(z0 / c))
@@ -469,18 +476,18 @@ def render_flat(kind, top, bottom, mat, floor_mat, rgb1, rgb2, pattern, home_off
                             fj = 0 if fj < 0 else (nx - 1 if fj >= nx else fj)
                             fi = 0 if fi < 0 else (nz - 1 if fi >= nz else fi)
                             fm = floor_mat[off + fi * nx + fj]
-                            s = pix_floor_shade[lo]
+                            s16 = pix_floor_s16[lo]       # shade * 256 (<= 256: no clamping)
                             fp = pattern[fm]
                             p = pix[lo]
                             q3 = (nP + p) * 3
                             if fp != 0 and _pick(fp, pz, px, period):
-                                rgb[q3] = _u8(rgb2[fm, 0] * s)
-                                rgb[q3 + 1] = _u8(rgb2[fm, 1] * s)
-                                rgb[q3 + 2] = _u8(rgb2[fm, 2] * s)
+                                rgb[q3] = np.uint8((np.int32(rgb2u[fm, 0]) * s16 + 128) >> 8)
+                                rgb[q3 + 1] = np.uint8((np.int32(rgb2u[fm, 1]) * s16 + 128) >> 8)
+                                rgb[q3 + 2] = np.uint8((np.int32(rgb2u[fm, 2]) * s16 + 128) >> 8)
                             else:
-                                rgb[q3] = _u8(rgb1[fm, 0] * s)
-                                rgb[q3 + 1] = _u8(rgb1[fm, 1] * s)
-                                rgb[q3 + 2] = _u8(rgb1[fm, 2] * s)
+                                rgb[q3] = np.uint8((np.int32(rgb1u[fm, 0]) * s16 + 128) >> 8)
+                                rgb[q3 + 1] = np.uint8((np.int32(rgb1u[fm, 1]) * s16 + 128) >> 8)
+                                rgb[q3 + 2] = np.uint8((np.int32(rgb1u[fm, 2]) * s16 + 128) >> 8)
                             if want_depth:
                                 depth[nP + p] = t * pix_inv_hn[lo]
                         lo += 1
@@ -606,15 +613,14 @@ def render_flat(kind, top, bottom, mat, floor_mat, rgb1, rgb2, pattern, home_off
                     while hi > lo and pix_te[hi - 1] > te_end:
                         k = hi - 1
                         if not (floating and mask[n, k - base] != 0):
-                            t = ceil_h * pix_inv_te[k]
                             p = pix[k]
                             q3 = (nP + p) * 3
-                            s = 0.95 / (1.0 + shade_k * t)
-                            rgb[q3] = _u8(cr * s)
-                            rgb[q3 + 1] = _u8(cg * s)
-                            rgb[q3 + 2] = _u8(cb * s)
+                            k3 = 3 * k
+                            rgb[q3] = pix_ceil_rgb[k3]      # precomputed (reference ceiling height)
+                            rgb[q3 + 1] = pix_ceil_rgb[k3 + 1]
+                            rgb[q3 + 2] = pix_ceil_rgb[k3 + 2]
                             if want_depth:
-                                depth[nP + p] = t * pix_inv_hn[k]
+                                depth[nP + p] = ceil_h * pix_inv_te[k] * pix_inv_hn[k]
                         hi -= 1
                     break
                 if lo >= hi:
@@ -682,12 +688,13 @@ class Renderer:
         if active is None:
             active = np.ones(n, np.bool_)
         a = self.atlas
-        (fan_off, fan_sin, fan_cos, fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, tfloor, floor_shade) = self.tables.arrays
-        render_flat(a.kind, a.top, a.bottom, a.mat, a.floor_mat, a.rgb1, a.rgb2, a.pattern, a.off, a.nz, a.nx,
+        (fan_off, fan_sin, fan_cos, fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, tfloor, floor_s16,
+         ceil_px) = self.tables.arrays
+        render_flat(a.kind, a.top, a.bottom, a.mat, a.floor_mat, a.rgb1, a.rgb2, a.rgb1u, a.rgb2u, a.pattern, a.off, a.nz, a.nx,
                     a.cell, a.wall_h, np.asarray(env_home, np.int64), np.asarray(x, np.float64),
                     np.asarray(z, np.float64), np.sin(np.asarray(heading, np.float64)),
                     np.cos(np.asarray(heading, np.float64)), tab, float(cfg.camera_height),
-                    fan_off, fan_sin, fan_cos, fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, tfloor, floor_shade,
+                    fan_off, fan_sin, fan_cos, fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, tfloor, floor_s16, ceil_px,
                     int(self.tables.max_fans), rgb,
                     depth, bool(cfg.depth), filled, np.asarray(active, np.bool_), self._ceil, self._void,
                     SHADE_PER_M, PATTERN_PERIOD)

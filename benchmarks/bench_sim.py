@@ -1,0 +1,125 @@
+"""Embedded OVON simulator speed: env steps/s of OVONVectorEnv (physics, metrics and batched
+rendering) for 32 envs at 64x64 and 128x128 on one and two numba threads.
+
+    python benchmarks/bench_sim.py [--root DATASET] [--split val_seen] [--num-envs 32]
+                                   [--sizes 64,128] [--threads 1,2] [--seconds 5] [--json out.json]
+
+Actions are random (stop 1 %, forward 50 %, turns 20 % each, looks 4.5 % each) so that episodes run
+long and auto-reset sometimes, as in training; each measurement starts after a warm-up (numba
+compilation, every tilt's camera table, the homes packed). Besides the env rate it reports the
+render-only rate (``Renderer.render_arrays`` on the same states) and CPU ms per batched step; on a
+shared machine the wall-clock rate depends on the load, which is printed with the table.
+Without ``--root`` it uses the cached default dataset (``lanav.sim.dataset.default_dataset``).
+
+``measure_env_speed(dataset, num_envs, size, threads, seconds)`` is what ``lanav sim check`` calls.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+ACTION_P = np.array([0.01, 0.5, 0.2, 0.2, 0.045, 0.045])
+
+
+def _threads(n: int):
+    import numba
+
+    n = max(1, min(int(n), numba.config.NUMBA_NUM_THREADS))
+    numba.set_num_threads(n)
+    return n
+
+
+def measure(dataset, num_envs: int = 32, size: int = 128, threads: int = 1, seconds: float = 5.0,
+            seed: int = 0) -> dict:
+    """One measurement: env steps/s (wall), CPU ms per batched step, render-only frames/s."""
+    import numba
+
+    from lanav.sim.types import SimConfig
+    from lanav.sim.vector_env import OVONVectorEnv
+
+    old = numba.get_num_threads()
+    used = _threads(threads)
+    try:
+        env = OVONVectorEnv(dataset, num_envs=num_envs, config=SimConfig(width=size, height=size), seed=seed)
+        env.reset()
+        rng = np.random.default_rng(seed)
+        acts = rng.choice(6, size=(4096, num_envs), p=ACTION_P).astype(np.int64)
+        for k in range(60):                              # warm-up: compile, tilt tables, homes packed
+            env.step(acts[k])
+        n = 0
+        c0, t0 = time.process_time(), time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            env.step(acts[n % len(acts)])
+            n += 1
+        wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
+        # render only, on the envs' current states
+        r = env.renderer
+        m, t1 = 0, time.perf_counter()
+        while time.perf_counter() - t1 < max(1.0, seconds / 3):
+            r.render_arrays(env.env_home, env.x, env.z, env.heading, env.tilt, env.active, copy=False)
+            m += 1
+        rwall = time.perf_counter() - t1
+        env.close()
+    finally:
+        numba.set_num_threads(old)
+    return {"num_envs": num_envs, "resolution": f"{size}x{size}", "threads": used,
+            "steps_per_s": round(n * num_envs / wall, 1), "cpu_ms_per_step": round(1e3 * cpu / max(n, 1), 3),
+            "render_frames_per_s": round(m * num_envs / rwall, 1), "batched_steps": n}
+
+
+def measure_env_speed(dataset, num_envs: int = 32, size: int = 128, threads: int = 1, seconds: float = 3.0) -> float:
+    """Env steps/s (for ``lanav sim check``)."""
+    return float(measure(dataset, num_envs, size, threads, seconds)["steps_per_s"])
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--root", default=None, help="dataset folder (default: the cached default dataset)")
+    ap.add_argument("--split", default="val_seen")
+    ap.add_argument("--num-envs", type=int, default=32)
+    ap.add_argument("--sizes", default="64,128")
+    ap.add_argument("--threads", default="1,2")
+    ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument("--json", default=None, help="write the results here (JSON)")
+    args = ap.parse_args(argv)
+
+    from lanav.sim.dataset import EpisodeDataset, default_dataset
+
+    root = args.root if args.root is not None else default_dataset()
+    ds = EpisodeDataset(root, args.split)
+    sizes = [int(s) for s in args.sizes.split(",") if s]
+    threads = [int(t) for t in args.threads.split(",") if t]
+    rows = []
+    for size in sizes:
+        for t in threads:
+            row = measure(ds, args.num_envs, size, t, args.seconds)
+            rows.append(row)
+            print(f"  {row['resolution']:>8} threads={row['threads']}: {row['steps_per_s']:>9.0f} steps/s "
+                  f"({row['cpu_ms_per_step']:.2f} CPU ms per batched step, render only "
+                  f"{row['render_frames_per_s']:.0f} frames/s)", flush=True)
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    print()
+    print(f"OVONVectorEnv speed, {args.num_envs} envs, split {args.split} of {root}")
+    print(f"(machine: {os.cpu_count()} CPUs, load average {load[0]:.1f}; target >= 10,000 steps/s at 128x128 on 2 cores)")
+    print(f"{'resolution':>10} | {'threads':>7} | {'env steps/s':>11} | {'CPU ms/step':>11} | {'render frames/s':>15}")
+    print("-" * 68)
+    for r in rows:
+        print(f"{r['resolution']:>10} | {r['threads']:>7} | {r['steps_per_s']:>11.0f} | {r['cpu_ms_per_step']:>11.2f} | "
+              f"{r['render_frames_per_s']:>15.0f}")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"rows": rows, "load_average": load[0], "cpus": os.cpu_count(), "root": str(root),
+                       "split": args.split}, fh, indent=1)
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
