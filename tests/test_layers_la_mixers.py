@@ -146,9 +146,8 @@ def test_wsla_e1_is_gated_deltanet():
     gdn = build("gated_deltanet", torch.float64, False)
     ws = build("wsla_e1", torch.float64, False)
     assert ws.W_exp_q is None
-    sd = gdn.state_dict()
-    mapped = {k.replace("o_norm", "o_norm"): v for k, v in sd.items()}
-    missing, unexpected = ws.load_state_dict(mapped, strict=False)
+    # same parameter names by design (qkv, gates, g_proj, o_norm, o_proj); WSLA adds only the readout logits
+    missing, unexpected = ws.load_state_dict(gdn.state_dict(), strict=False)
     assert unexpected == [] and missing == ["readout_logits"]
     x, es = inputs(3, 15, torch.float64)
     st = gdn.init_state(3, "cpu", torch.float64)

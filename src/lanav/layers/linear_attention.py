@@ -13,10 +13,9 @@ State keys: ``S`` [B, H, dk, dv + 1] -- A with r as its last column (float32, fl
 
 from __future__ import annotations
 
+import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
-
-import torch
 
 from lanav.layers.delta_rule import split_heads, state_dtype
 from lanav.layers.short_conv import QKVInput
