@@ -134,25 +134,24 @@ class _TableSet:
         self._tables: list[CameraTable] = []
         self.arrays: tuple = ()
 
-    @staticmethod
-    def _key(tilt: float) -> int:
-        return int(round(tilt * 1e6))   # micro-radians: tilts come from a few discrete steps
-
     def indices(self, tilts: np.ndarray) -> np.ndarray:
-        out = np.empty(len(tilts), np.int64)
+        """int64 [N] table index of each tilt (radians), building tables for new tilts."""
+        # keyed in micro-radians: tilts come from a few discrete look_up/look_down steps
+        keys = np.rint(np.asarray(tilts, np.float64) * 1e6).astype(np.int64)
+        uniq, inv = np.unique(keys, return_inverse=True)
         rebuild = False
-        for k, t in enumerate(tilts):
-            key = self._key(float(t))
-            idx = self._keys.get(key)
-            if idx is None:
-                idx = len(self._tables)
+        idx = np.empty(len(uniq), np.int64)
+        for u, key in enumerate(uniq.tolist()):
+            t = self._keys.get(key)
+            if t is None:
+                t = len(self._tables)
                 self._tables.append(camera_table(self.width, self.height, self.hfov, key * 1e-6))
-                self._keys[key] = idx
+                self._keys[key] = t
                 rebuild = True
-            out[k] = idx
+            idx[u] = t
         if rebuild or not self.arrays:
             self._concat()
-        return out
+        return idx[inv.reshape(-1)]
 
     def _concat(self) -> None:
         fan_off, pix_off = [0], [0]
