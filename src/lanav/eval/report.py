@@ -119,14 +119,21 @@ def _section_ablation(res: Mapping) -> list[str]:
 
 def _section_efficiency(res: Mapping) -> list[str]:
     d = res["ours_dims"]
-    return ["## Efficiency (parameters and FLOPs per action; backbone only, lanav.backbones.cost)", "",
-            "Paper dimensions (d = 512, 4 layers):", "", res["table_paper_dims"], "",
-            "![efficiency](efficiency.png)", "",
-            f"The study's dimensions (d = {d['d_model']}, {d['n_layers']} layers):", "", res["table_ours_dims"], "",
-            "![efficiency, our dims](efficiency_ours.png)", "",
-            "Transformer[recompute] re-runs the whole window each step (how the paper counts it); [kv_cache] is what "
-            "our acting form does. Our formula counts matmuls only (see lanav.backbones.cost), so it sits below the "
-            "paper's totals.", ""]
+    pts = [r for r in res.get("paper_dims", []) if r.get("paper_gflops")]
+    comp = [f"{r['backbone']} at l = {r['l']}: ours {r['gflops']:.3g} vs paper {r['paper_gflops']:g} GFLOPs "
+            f"(ratio {r['gflops'] / r['paper_gflops']:.2f})" for r in pts]
+    lines = ["## Efficiency (parameters and FLOPs per action; backbone only, lanav.backbones.cost)", "",
+             "Paper dimensions (d = 512, 4 layers):", "", res["table_paper_dims"], "",
+             "![efficiency](efficiency.png)", ""]
+    if comp:
+        lines += ["Against the paper's points: " + "; ".join(comp) + ". Our formula counts the backbone's matmuls "
+                  "only (lanav.backbones.cost lists what is and is not counted); the paper does not state its counting "
+                  "rule, so compare the growth with l rather than the absolute values.", ""]
+    lines += [f"The study's dimensions (d = {d['d_model']}, {d['n_layers']} layers):", "", res["table_ours_dims"], "",
+              "![efficiency, our dims](efficiency_ours.png)", "",
+              "Transformer[recompute] re-runs the whole window each step (how the paper counts it); [kv_cache] is what "
+              "our acting form does.", ""]
+    return lines
 
 
 def _section_trajectories(res: Mapping) -> list[str]:
