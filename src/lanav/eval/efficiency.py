@@ -90,7 +90,6 @@ def plot_efficiency(rows: Sequence[CostRow], path: str | Path, with_paper: bool 
     a1.bar(range(len(labels)), params, color="#4c72b0")
     a1.set_xticks(range(len(labels)), labels, rotation=35, ha="right", fontsize=8)
     a1.set_ylabel("parameters (M)")
-    a1.set_yscale("log")
     a1.set_title("Backbone parameters")
     for lab in labels:
         rs = sorted((r for r in rows if r.backbone == lab), key=lambda r: r.l)
