@@ -219,3 +219,14 @@ def test_siglip_missing_paths_are_named(tmp_path):
         load_siglip("nobody/siglip-not-cached")
     with pytest.raises(FileNotFoundError, match="model.siglip_path"):
         build_image_encoder(ModelConfig(image_encoder="siglip", siglip_path=None))
+
+
+def test_cnn_pool_grid_sizes():
+    """The pooled grid sets the Linear's input size; any resolution still works."""
+    torch.manual_seed(0)
+    for pool in (1, 2, 4):
+        enc = CNNImageEncoder((4, 8), (3, 3), (2, 2), out_dim=6, pool=pool)
+        assert enc.fc[0].in_features == 8 * pool * pool
+        assert enc(torch.zeros(2, 16, 24, 3, dtype=torch.uint8)).shape == (2, 6)
+    with pytest.raises(ValueError, match="pool must be >= 1"):
+        CNNImageEncoder((4,), (3,), (2,), pool=0)

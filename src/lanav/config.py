@@ -51,6 +51,7 @@ class CNNConfig:
     strides: list[int] = field(default_factory=lambda: [2, 2, 2])
     out_dim: int = 256                       # v_t's size
     norm: Literal["group", "none"] = "group"
+    pool: int = 2                            # adaptive average pool to a pool x pool grid before the Linear
 
 
 @dataclass

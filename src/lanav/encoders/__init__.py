@@ -20,7 +20,7 @@ def build_image_encoder(model_cfg, device="cpu") -> ImageEncoder:
         from lanav.encoders.cnn import CNNImageEncoder
 
         c = model_cfg.cnn
-        return CNNImageEncoder(c.channels, c.kernel_sizes, c.strides, c.out_dim, c.norm)
+        return CNNImageEncoder(c.channels, c.kernel_sizes, c.strides, c.out_dim, c.norm, c.pool)
     if kind == "siglip":
         from lanav.encoders.siglip import SiglipImageEncoder, load_siglip
 

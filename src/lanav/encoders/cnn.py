@@ -1,7 +1,8 @@
 """The offline default image encoder: a small CNN trained with the policy.
 
-Conv(k, s) -> GroupNorm -> ReLU blocks, a global average pool over what is left of the image (so any
-resolution works), then Linear -> ReLU to ``out_dim``. Input normalisation is fixed (x - 0.5) * 2.
+Conv(k, s) -> GroupNorm -> ReLU blocks, an adaptive average pool of what is left of the image to a
+``pool`` x ``pool`` grid (so any resolution works), then Linear -> ReLU to ``out_dim``. Input
+normalisation is fixed: (x - 0.5) * 2.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ class CNNImageEncoder(ImageEncoder):
     trainable = True
 
     def __init__(self, channels=(32, 64, 64), kernel_sizes=(5, 3, 3), strides=(2, 2, 2), out_dim: int = 256,
-                 norm: str = "group"):
+                 norm: str = "group", pool: int = 2):
         super().__init__()
         if not (len(channels) == len(kernel_sizes) == len(strides)) or not channels:
             raise ValueError(
@@ -35,9 +36,12 @@ class CNNImageEncoder(ImageEncoder):
             layers.append(nn.ReLU(inplace=True))
             c_in = c
         self.convs = nn.Sequential(*layers)
-        # a 2x2 pooled grid keeps a little layout (left / right, floor / ceiling) that a global mean loses
-        self.pool = nn.AdaptiveAvgPool2d(2)
-        self.fc = nn.Sequential(nn.Linear(c_in * 4, out_dim), nn.ReLU(inplace=True))
+        if pool < 1:
+            raise ValueError(f"cnn pool must be >= 1 (the side of the pooled grid), got {pool}")
+        # a pooled grid (pool x pool) keeps the layout (left / right, floor / ceiling) that a global mean
+        # loses: where the goal object is decides whether to turn
+        self.pool = nn.AdaptiveAvgPool2d(pool)
+        self.fc = nn.Sequential(nn.Linear(c_in * pool * pool, out_dim), nn.ReLU(inplace=True))
         self.out_dim = int(out_dim)
 
     def forward(self, rgb: Tensor) -> Tensor:
