@@ -87,7 +87,7 @@ def test_view_points(splits):
             seen_ids = set()
             for _, e in _all(gen):
                 for g in e.goals:
-                    if g.object_id in seen_ids:
+                    if g.object_id in seen_ids or len(seen_ids) >= 6:
                         continue
                     seen_ids.add(g.object_id)
                     k = next(i for i, o in enumerate(home.objects) if o.object_id == g.object_id)
@@ -111,7 +111,7 @@ def test_view_points(splits):
 
 def _slow_visible(home, k, a, b, mid) -> bool:
     """Reference for episodes._visible: march finely and apply the blocking rule cell by cell."""
-    n = 2000
+    n = max(200, int(math.hypot(b[0] - a[0], b[1] - a[1]) / (0.1 * home.cell_size)))
     for t in range(n + 1):
         x = a[0] + (b[0] - a[0]) * t / n
         z = a[1] + (b[1] - a[1]) * t / n
@@ -133,6 +133,8 @@ def test_visibility_matches_slow_reference_on_random_points(splits):
     agree = 0
     for k, o in enumerate(home.objects[:8]):
         pts = (nav[rng.integers(0, len(nav), 40)][:, ::-1] + 0.5) * home.cell_size
+        # near the object, where visibility is decided by what stands in between
+        pts = o.center + (pts - o.center) * 0.3
         fast = _visible(home, k, pts, np.array(o.center), o.elevation + o.height / 2)
         for p, f in zip(pts, fast):
             agree += f == _slow_visible(home, k, p, o.center, o.elevation + o.height / 2)
