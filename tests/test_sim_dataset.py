@@ -128,10 +128,11 @@ def test_malformed_files_name_file_episode_and_field(tiny, tmp_path, case):
              "missing_info_field": "info.geodesic_distance", "bad_vector": "start_position",
              "duplicate_id": "episode_id"}[case]
     assert field in msg
-    if case != "no_view_points":  # goal lists are shared: that error names the goal key instead
-        assert f"episode {eid!r}" in msg
+    if case == "no_view_points":
+        # goal lists are shared: the error names the first episode using it and the goal key
+        assert "goals_by_category" in msg and "episode '" in msg
     else:
-        assert "goals_by_category" in msg
+        assert f"episode {eid!r}" in msg
 
 
 def test_start_off_navigable_area_is_an_error_naming_the_episode(tiny, tmp_path):

@@ -200,23 +200,24 @@ def _vec(v, n: int, file, eid, field: str) -> tuple[float, ...]:
     return out
 
 
-def _parse_goal(g: dict, file, key: str, embedded: bool) -> Goal:
+def _parse_goal(g: dict, file, key: str, embedded: bool, eid=None) -> Goal:
+    """One goal; ``eid``: the (first) episode that uses it, named in errors."""
     where = f"goals_by_category[{key!r}]."
-    cat = _need(g, "object_category", file, None, where)
+    cat = _need(g, "object_category", file, eid, where)
     if embedded and not vocab.is_known(cat):
-        raise DatasetError(file, f"unknown category {cat!r} (not in lanav.sim.vocabulary)", None, where + "object_category")
-    oid = str(_need(g, "object_id", file, None, where))
-    pos = _vec(_need(g, "position", file, None, where), 3, file, None, where + "position")
-    vps_raw = _need(g, "view_points", file, None, where)
+        raise DatasetError(file, f"unknown category {cat!r} (not in lanav.sim.vocabulary)", eid, where + "object_category")
+    oid = str(_need(g, "object_id", file, eid, where))
+    pos = _vec(_need(g, "position", file, eid, where), 3, file, eid, where + "position")
+    vps_raw = _need(g, "view_points", file, eid, where)
     if not isinstance(vps_raw, list) or not vps_raw:
-        raise DatasetError(file, f"goal {oid!r} has no view points", None, where + "view_points")
+        raise DatasetError(file, f"goal {oid!r} has no view points", eid, where + "view_points")
     vps = []
     for k, v in enumerate(vps_raw):
         f = f"{where}view_points[{k}]."
-        st = _need(v, "agent_state", file, None, f)
+        st = _need(v, "agent_state", file, eid, f)
         vps.append(ViewPoint(
-            position=_vec(_need(st, "position", file, None, f + "agent_state."), 3, file, None, f + "agent_state.position"),
-            rotation=_vec(_need(st, "rotation", file, None, f + "agent_state."), 4, file, None, f + "agent_state.rotation"),
+            position=_vec(_need(st, "position", file, eid, f + "agent_state."), 3, file, eid, f + "agent_state.position"),
+            rotation=_vec(_need(st, "rotation", file, eid, f + "agent_state."), 4, file, eid, f + "agent_state.rotation"),
             iou=float(v.get("iou", 0.0)), radius=float(v.get("radius", 0.0))))
     return Goal(object_category=cat, object_id=oid, position=pos, view_points=vps)
 
@@ -259,13 +260,13 @@ def parse_content(data: dict, file, split: str = "") -> list[Episode]:
         goals: list[Goal] = []
         inline = e.get("goals") or []
         if inline:
-            goals = [_parse_goal(g, file, f"episode {eid} goals", embedded) for g in inline]
+            goals = [_parse_goal(g, file, "goals", embedded, eid) for g in inline]
         elif key in gbc_raw:
             if key not in goal_cache:
                 lst = gbc_raw[key]
                 if not isinstance(lst, list):
                     raise DatasetError(file, "must be a list of goals", eid, f"goals_by_category[{key!r}]")
-                goal_cache[key] = [_parse_goal(g, file, key, embedded) for g in lst]
+                goal_cache[key] = [_parse_goal(g, file, key, embedded, eid) for g in lst]
             goals = goal_cache[key]
         if not goals:
             raise DatasetError(file, f"no goals: neither episode goals nor goals_by_category[{key!r}]", eid, "goals")
@@ -274,7 +275,7 @@ def parse_content(data: dict, file, split: str = "") -> list[Episode]:
             ckey = f"{scene_basename(sid)}_{child}"
             if ckey in gbc_raw:
                 if ckey not in goal_cache:
-                    goal_cache[ckey] = [_parse_goal(g, file, ckey, embedded) for g in gbc_raw[ckey]]
+                    goal_cache[ckey] = [_parse_goal(g, file, ckey, embedded, eid) for g in gbc_raw[ckey]]
                 goals = goals + goal_cache[ckey]
         if embedded:
             canon = vocab.canonical(cat)
