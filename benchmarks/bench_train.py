@@ -26,6 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 
 CASES = {
@@ -80,6 +81,43 @@ def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: 
     return row
 
 
+def bf16_curve(updates: int, fake_env: bool, backbone: str, overrides: list[str]) -> dict:
+    """DAgger from one seed twice, fp32 and bf16 autocast: the per-update loss curves and the speed."""
+    from lanav.config import load_config
+    from lanav.train.trainer import Trainer
+
+    out: dict = {}
+    for bf16 in (False, True):
+        cfg = load_config("cpu", overrides + [f"model.backbone={backbone}", "stages=[dagger]", "eval.interval_steps=0",
+                                              "checkpoint.interval_steps=0", "logging.tensorboard=false",
+                                              "logging.progress=false", f"bf16={str(bf16).lower()}",
+                                              "dagger.total_steps=1000000000"])
+        kw = {}
+        if fake_env:
+            from lanav.train.fake_env import CorridorVectorEnv
+
+            kw["make_env"] = lambda c, n, seed: CorridorVectorEnv(n, length=9, max_steps=c.sim.max_steps, size=c.sim.width, seed=seed)
+        with tempfile.TemporaryDirectory() as d:
+            tr = Trainer(cfg, out_dir=d, **kw)
+            opt = tr.make_optimizer("dagger")
+            tr._start_segment(0, 0)
+            nll, learn_s = [], 0.0
+            t0 = time.perf_counter()
+            for u in range(updates):
+                before = tr.timings.get("learn", 0.0)
+                nll.append(tr._one_update("dagger", opt, u, 10**9)["nll"])
+                learn_s += tr.timings["learn"] - before
+            total = time.perf_counter() - t0
+            tr.close()
+        out["bf16" if bf16 else "fp32"] = {"nll": nll, "seconds": total, "learn_seconds": learn_s}
+    a, b = np.asarray(out["fp32"]["nll"]), np.asarray(out["bf16"]["nll"])
+    out["max_abs_diff"] = float(np.max(np.abs(a - b)))
+    out["mean_abs_diff"] = float(np.mean(np.abs(a - b)))
+    out["learn_speedup"] = out["fp32"]["learn_seconds"] / out["bf16"]["learn_seconds"]
+    out["iteration_speedup"] = out["fp32"]["seconds"] / out["bf16"]["seconds"]
+    return out
+
+
 def print_table(rows: list[dict]) -> None:
     cols = ["case", "stage", "N", "l", "steps/s"] + [p[:7] for p in PHASES] + ["other"]
     print(" ".join(f"{c:>10}" for c in cols))
@@ -100,6 +138,8 @@ def main(argv=None) -> int:
     ap.add_argument("--fake-env", action="store_true")
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: leave the default)")
     ap.add_argument("--json", default="benchmarks/bench_train.json")
+    ap.add_argument("--bf16-curve", type=int, default=0, metavar="UPDATES",
+                    help="instead: DAgger fp32 vs bf16 for this many updates (cpu preset), loss curves + speed-up")
     args = ap.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -107,6 +147,16 @@ def main(argv=None) -> int:
         from lanav.sim.dataset import default_dataset
 
         default_dataset()  # generate outside the timing
+    if args.bf16_curve:
+        res = bf16_curve(args.bf16_curve, args.fake_env, args.backbone, CASES[args.cases[0]])
+        for k in ("fp32", "bf16"):
+            print(f"{k}: nll " + " ".join(f"{v:.3f}" for v in res[k]["nll"]) + f"  ({res[k]['seconds']:.1f}s)")
+        print(f"max |nll_fp32 - nll_bf16| = {res['max_abs_diff']:.4f}, mean {res['mean_abs_diff']:.4f}; "
+              f"update speed-up {res['learn_speedup']:.2f}x, iteration speed-up {res['iteration_speedup']:.2f}x")
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(res, indent=2))
+        print(f"wrote {args.json}")
+        return 0
     rows = []
     for name in args.cases:
         for stage in args.stages:

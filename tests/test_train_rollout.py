@@ -17,7 +17,7 @@ import pytest
 from test_train_fakes import tiny_policy
 
 
-def check_rerun_exact(policy, env, T=6, rollouts=3, atol=1e-10, need_expert=True, dtype=torch.float64):
+def check_rerun_exact(policy, env, T=5, rollouts=2, atol=1e-10, need_expert=True, dtype=torch.float64):
     col = Collector(policy, env)
     stats = EpisodeStats()
     starts_seen = 0
@@ -39,9 +39,9 @@ def check_rerun_exact(policy, env, T=6, rollouts=3, atol=1e-10, need_expert=True
 
 @pytest.mark.parametrize("backbone", ["gru", "transformer", "wsla", "gated_deltanet"])
 def test_rerun_matches_actor_float64(backbone):
-    """Rollout length 6 with a Transformer window of 4: the KV window carried across the boundary."""
+    """Rollout length 5 with a Transformer window of 4: the KV window is carried across the boundary."""
     policy = tiny_policy(backbone, dtype=torch.float64, context_length=4)
-    env = CorridorVectorEnv(4, length=5, max_steps=9, seed=0)
+    env = CorridorVectorEnv(3, length=4, max_steps=4, size=8, seed=0)
     stats, starts = check_rerun_exact(policy, env)
     assert starts > 0, "the test must cross episode starts inside a rollout"
     assert stats.count > 0

@@ -58,13 +58,14 @@ def main(args: argparse.Namespace) -> int:
     from lanav.train.trainer import Trainer
 
     cfg = build_config(args)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     trainer = Trainer(cfg)
     try:
         trainer.run(resume=args.resume)
-        train_s = time.perf_counter() - t0
+        train_s, train_cpu = time.perf_counter() - t0, time.process_time() - c0
         if trainer.ctx.is_main:
-            trainer.log.info(f"training wall time {train_s:.0f}s")
+            # CPU time too: on a shared machine wall time overstates what a dedicated one needs
+            trainer.log.info(f"training wall time {train_s:.0f}s (process CPU time {train_cpu:.0f}s)")
         if args.no_final_eval:
             return 0
         if args.final_episodes:
@@ -75,8 +76,8 @@ def main(args: argparse.Namespace) -> int:
         results = trainer.final_evaluation()
         if trainer.ctx.is_main:
             print(format_table(results, cfg.data.val_split), flush=True)
-            summary = {"split": cfg.data.val_split, "train_seconds": train_s,
-                       "total_seconds": time.perf_counter() - t0, "env_steps": trainer.counters.env_steps,
+            summary = {"split": cfg.data.val_split, "train_seconds": train_s, "train_cpu_seconds": train_cpu,
+                       "total_seconds": time.perf_counter() - t0, "total_cpu_seconds": time.process_time() - c0, "env_steps": trainer.counters.env_steps,
                        "backbone": cfg.model.backbone, "results": results}
             (trainer.out / "final_eval.json").write_text(json.dumps(summary, indent=2))
             print(f"wrote {trainer.out / 'final_eval.json'} (total wall time {summary['total_seconds']:.0f}s)", flush=True)

@@ -201,7 +201,10 @@ class Trainer:
                 opt_state = None
             elif stage == "ppo" and c.update == 0 and cfg.ppo.init_from:
                 ckpt.load_checkpoint(cfg.ppo.init_from, model=self.policy)
+                self.ctx.broadcast_module(self.policy)
                 self.log.info(f"ppo: initialised from {cfg.ppo.init_from}")
+            elif stage == "ppo" and c.update == 0 and "dagger" not in cfg.stages[:c.stage]:
+                self.log.info("ppo: no DAgger stage before it and no ppo.init_from: fine-tuning starts from a random policy")
             while c.update < n_updates:
                 if c.update % seg == 0:
                     self._start_segment(c.stage, c.update)
