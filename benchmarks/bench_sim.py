@@ -88,7 +88,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", default="1,2")
     ap.add_argument("--seconds", type=float, default=5.0)
     ap.add_argument("--json", default=None, help="write the results here (JSON)")
+    ap.add_argument("--active-wait", action="store_true",
+                    help="leave OpenMP's busy-waiting on (default: OMP_WAIT_POLICY=PASSIVE, which on a shared "
+                         "machine keeps idle numba threads from burning the cores the others need)")
     args = ap.parse_args(argv)
+    if not args.active_wait:
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")   # before numba starts its OpenMP pool
 
     from lanav.sim.dataset import EpisodeDataset, default_dataset
 

@@ -15,22 +15,31 @@ Why "fans" and not plain columns: in a 2.5-D world every ray with the same *azim
 direction) lies in one vertical half-plane, so one 2-D march of the grid along that azimuth serves
 all of them. Without pitch the pixels of an image column share an azimuth (the classic column
 raycaster). With pitch they do not (verticals converge), so for a tilted camera each pixel is
-assigned to the nearest of a set of azimuths ("fans") spaced at most the centre pixel's angular
-pitch apart; a pixel's elevation ``tan(e) = vertical / |horizontal|`` stays exact. At zero tilt the
-fans are exactly the columns. The pixel -> (fan, tan e) tables are computed once per tilt value.
+assigned to the nearest of a set of azimuths ("fans") spaced ``FAN_PITCH`` (1/2) of the centre
+pixel's angular pitch apart (azimuth error <= 1/4 pixel); a pixel's elevation
+``tan(e) = vertical / |horizontal|`` stays exact. At zero tilt the fans are exactly the columns and
+the image is exact. The pixel -> (fan, tan e) tables are computed once per tilt value.
 
-Per fan, the grid is walked with a DDA from the camera cell outward (near to far). Each cell
-crossed on [t_in, t_out] (horizontal distances) contributes, in tan-elevation, its floor
-``[-h_c/t_in, -h_c/t_out]``, its ceiling, and for a solid its front face at ``t_in``, its top
-(if below the eye) or its underside (if above). The fan's pixels, sorted by tan-elevation, are
-filled by a bottom front (floor, floor-standing solids: everything below it is drawn) and a top
-front (ceiling), both amortised O(1) per cell, plus a per-pixel "filled" mask for floating spans
-(raised objects). The march ends when every pixel of the fan is filled (a wall) or at the void.
+Per fan, the grid is walked with a DDA from the camera cell outward (near to far). A cell crossed
+on [t_in, t_out] (horizontal distances) can show, in tan-elevation, its floor
+``[-h_c/t_in, -h_c/t_out]``, its ceiling, and for a solid its front face at ``t_in``, its top (if
+below the eye) or its underside (if above). The fan's pixels, sorted by tan-elevation, are filled
+by a bottom front (everything below it is drawn) and a top front (ceiling), plus a per-pixel mask
+for floating spans (raised objects, drawn where they are met). Floor and ceiling pixels are drawn
+lazily: when a floor-standing solid is met, the bottom front first advances over the floor up to
+the solid's foot (each floor pixel finds the cell where its ray meets the floor, hence its room's
+floor material), then over its face and top; a full-height solid or the void also brings the top
+front (ceiling) down to it and ends the march. Empty floor cells therefore cost one grid lookup.
 
 Shading: base colour (``palette`` / ``palette_secondary`` by the material's pattern, in world
 units: ``PATTERN_PERIOD`` metre bands along the face, up the height, or both for checker; floors
 by their cell's material, i.e. by room), times a face-orientation factor, times a distance term
-``1 / (1 + SHADE_PER_M * t)``. Depth (optional) is the z-depth along the camera's optical axis.
+``1 / (1 + SHADE_PER_M * t)`` (floors: precomputed per pixel, integer; the ceiling: precomputed
+per pixel for a ``REFERENCE_WALL_HEIGHT`` ceiling). Depth (optional) is the z-depth along the
+camera's optical axis, exact for every home.
+
+Speed: ``benchmarks/bench_sim.py`` (env and render-only steps/s, 32 envs, 64x64 and 128x128, 1 and 2
+threads).
 """
 
 from __future__ import annotations
