@@ -72,6 +72,11 @@ def test_study_smoke_on_fakes(tmp_path):
           log=logs.append).run()
     assert sum(m.endswith("done before, skipped") for m in logs) == len(STEPS) - 1
     assert FakeVectorEnv.started == []
+    # continuing the folder with other settings is refused; rewriting the report alone is not
+    with pytest.raises(ValueError, match="other settings"):
+        Study(replace(cfg, seeds=(0, 1)), make_train_env=train_env, env_factory=eval_env, datasets=fake_data(0),
+              hssd_datasets=fake_data(10), log=logs.append).run()
+    Study(replace(StudyConfig(out=cfg.out), steps=("report",)), log=logs.append).run()
 
 
 def test_study_config_errors():

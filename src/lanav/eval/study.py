@@ -140,7 +140,15 @@ class Study:
         return roots[style]
 
     def run(self) -> Path:
-        self.state.setdefault("config", json.loads(json.dumps(asdict(self.cfg), default=str)))
+        mine = json.loads(json.dumps(asdict(self.cfg), default=str))
+        old = self.state.get("config")
+        if old is not None and tuple(self.cfg.steps) != ("report",):
+            free = ("steps", "progress", "html", "out")
+            diff = sorted(k for k in set(old) | set(mine) if k not in free and old.get(k) != mine.get(k))
+            if diff:
+                raise ValueError(f"{str(self.out)!r} holds a study with other settings ({', '.join(diff)}); "
+                                 "continue it with the same options, or use another --out")
+        self.state.setdefault("config", mine)
         p = self.plan()
         self.log(f"plan: {p['training_runs']} training runs ({p['training_env_steps']} env steps), "
                  f"<= {p['eval_episodes']} evaluation episodes; finished parts are skipped")

@@ -66,6 +66,10 @@ def main(args: argparse.Namespace) -> int:
     except (ValueError, FileNotFoundError) as e:
         print(f"lanav study: error: {e}", file=sys.stderr)
         return 2
-    path = study.run()
+    try:
+        path = study.run()
+    except ValueError as e:
+        print(f"lanav study: error: {e}", file=sys.stderr)
+        return 2
     print(f"report: {path}")
     return 0
