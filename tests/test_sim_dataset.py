@@ -224,3 +224,16 @@ def test_default_dataset_is_generated_once_into_the_cache(tmp_path, monkeypatch)
     assert not list(tmp_path.glob("datasets/.*tmp*")), "temporary build folder left behind"
     for s in SPLITS:
         assert len(EpisodeDataset(root, s)) == 3
+
+
+def test_cli_generate(tmp_path, capsys):
+    from lanav.cli import main
+
+    rc = main(["sim", "generate", "--root", str(tmp_path), "--splits", "val_unseen", "--homes", "1",
+               "--episodes-per-home", "3", "--seed", "1"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "val_unseen: 1 homes, 3 episodes" in out and "rejected" in out
+    assert len(EpisodeDataset(tmp_path, "val_unseen")) == 3
+    with pytest.raises(SystemExit):
+        main(["sim", "generate", "--root", str(tmp_path), "--splits", "test"])
