@@ -13,15 +13,18 @@ next moves by simulating one forward step at each of the 12 reachable headings
 turn), until a forward move succeeds again.
 
 ``FrontierTeacher`` is HM3D-OVON's teacher: a privileged top-down occupancy map with fog of war,
-revealed at every call by a 42-degree, 3 m visibility cone (rays stop at the first solid cell).
-Frontiers are known navigable cells next to unknown cells. While the goal is farther than 3.5 m
-(geodesic, privileged), it walks to the cheapest frontier: forward steps along the geodesic over the *known* navigable
-cells plus the turns needed to face it, preferring frontiers at least 1.5 m away (nearer ones get revealed on the way;
-chasing them makes the agent dither), and replans only when it reached that frontier or stopped
-getting closer;
-once the goal's nearest view point is within 3.5 m it beelines along the true shortest path; within
+revealed at every call by a 42-degree, 3 m visibility cone (rays stop at the first solid cell; the
+0.5 m around the agent is revealed too). Frontiers are known navigable cells next to unknown cells.
+While the goal is farther than 3.5 m (geodesic, privileged), it walks to the cheapest frontier,
+costed in steps: forward steps along the geodesic over the *known* navigable cells plus the turns
+needed to face it, among frontiers at least 1.5 m away when there are any (nearer ones get revealed
+on the way; chasing them makes the agent dither). It replans only when it reached that frontier or
+stopped getting closer to it (then the frontier's 0.5 m neighbourhood is given up). Once the goal's
+nearest view point is within 3.5 m it beelines along the true shortest path; within
 ``stop_distance`` it turns to that view point's heading and stops. It never looks up or down. If
-the home is fully explored before the goal is near, it beelines as well.
+the home is fully explored before the goal is near, it beelines as well. Path following and
+collision handling are the oracle's. Within 500 steps it succeeds on roughly 60-80 % of episodes
+(long episodes in big homes run out of steps while exploring); see ``lanav sim check``.
 
 Both are stateful per episode (build a new one at each reset) and expect one ``act`` per step:
 they detect collisions from a forward move that left the agent in place.
