@@ -16,7 +16,11 @@
   ``autoreset=False`` to keep ended envs in place until :meth:`reset_env`).
 * Observations: ``rgb`` uint8 [N, H, W, 3], ``goal`` str array [N] (the episode's goal text, maybe a
   synonym), ``prev_action`` int64 [N] (-1 at an episode start), and ``depth`` float32 [N, H, W]
-  when ``SimConfig.depth``. No pose is given.
+  when ``SimConfig.depth``. No pose is given. ``single_observation_space`` is
+  ``Dict(rgb=Box(uint8, (H, W, 3)), goal=Text, prev_action=Discrete(7, start=-1)[, depth=Box])`` and
+  ``observation_space`` its ``batch_space`` (gymnasium batches ``Text`` as a ``Tuple``; the env
+  returns the goals as one numpy object array of str instead, which is what policies consume).
+  Actions: ``single_action_space = Discrete(6)``, ``action_space = MultiDiscrete([6] * N)``.
 
 Episode order (``episodes_per_env``):
 
