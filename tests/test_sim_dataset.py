@@ -237,3 +237,17 @@ def test_cli_generate(tmp_path, capsys):
     assert len(EpisodeDataset(tmp_path, "val_unseen")) == 3
     with pytest.raises(SystemExit):
         main(["sim", "generate", "--root", str(tmp_path), "--splits", "test"])
+
+
+def test_default_dataset_never_overwrites_a_given_folder(tiny, tmp_path):
+    # an existing dataset (ours or HM3D-OVON's) is returned untouched
+    assert dsmod.default_dataset(tiny, progress=False) == tiny
+    hm3d = tmp_path / "hm3d"
+    (hm3d / "val_seen" / "content").mkdir(parents=True)
+    assert dsmod.default_dataset(hm3d, progress=False) == hm3d
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="refusing"):
+        dsmod.default_dataset(other, progress=False)
+    assert (other / "notes.txt").read_text() == "mine"

@@ -498,6 +498,13 @@ def generate_dataset(root: str | Path, style: str = "default", splits: Iterable[
     return report
 
 
+def _looks_like_dataset(root: Path) -> bool:
+    if (root / "generation.json").exists():
+        return True
+    names = set(SPLITS) | set(SPLIT_DIRS_ON_DISK.values())
+    return root.is_dir() and any((root / n / "content").is_dir() or (root / n / f"{n}.json.gz").exists() for n in names)
+
+
 @contextlib.contextmanager
 def _file_lock(path: Path):
     import fcntl
@@ -515,11 +522,21 @@ def default_dataset(root: str | Path | None = None, style: str = "default", seed
                     sizes: dict[str, tuple[int, int]] | None = None, progress: bool = True) -> Path:
     """The small default dataset, generated on first use into ``root`` (default
     ``$LANAV_CACHE/datasets/<style>-<hash>``, the hash covering the generating code, seed and sizes).
+    A given ``root`` that already holds a dataset (ours, or real HM3D-OVON split folders) is returned
+    as is; a non-empty folder without one is refused.
     A file lock keeps concurrent processes from generating it twice; the data is built in a
     temporary folder and renamed into place, so a reader never sees a half-written dataset."""
     sizes = {**DEFAULT_SIZES, **(sizes or {})}
-    key = hashlib.sha256(json.dumps([_source_hash(), style, seed, sorted(sizes.items())]).encode()).hexdigest()[:12]
-    root = Path(root) if root is not None else vocab.cache_dir() / "datasets" / f"{style}-{key}"
+    if root is not None:
+        root = Path(root)
+        if _looks_like_dataset(root):
+            return root  # ours or a real HM3D-OVON folder: use as is, never regenerate over it
+        if root.exists() and any(root.iterdir()):
+            raise ValueError(f"{root} exists, is not empty and holds no OVON-v1 split folder; refusing to generate "
+                             "a dataset into it")
+    else:
+        key = hashlib.sha256(json.dumps([_source_hash(), style, seed, sorted(sizes.items())]).encode()).hexdigest()[:12]
+        root = vocab.cache_dir() / "datasets" / f"{style}-{key}"
     done = root / "generation.json"
     if done.exists():
         return root
@@ -533,6 +550,6 @@ def default_dataset(root: str | Path | None = None, style: str = "default", seed
             print(f"lanav: generating the default {style!r} dataset into {root} (first use) ...", flush=True)
         generate_dataset(tmp, style=style, seed=seed, sizes=sizes, progress=progress)
         if root.exists():
-            shutil.rmtree(root)
+            root.rmdir()  # only an empty folder can be here (checked above / a stale cache entry has none)
         os.replace(tmp, root)
     return root
