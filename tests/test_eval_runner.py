@@ -265,3 +265,15 @@ def test_window_mode_matches_evaluate_actions_over_the_window(backbone):
             ref = pol.evaluate_actions(inp, torch.zeros(1, t + 1 - lo, dtype=torch.long), None,
                                        torch.zeros(1, t + 1 - lo, dtype=torch.bool)).logits[0, -1]
             assert torch.allclose(got[t][b], ref, atol=1e-9), (backbone, b, t)
+
+
+def test_expert_and_random_baselines():
+    from lanav.eval.baselines import ExpertActor, RandomActor
+
+    ds = FakeDataset.make("val_seen", 12, max_target=8)
+    ex = run_split(ExpertActor(), ds, "val_seen", RunSettings(num_envs=4, progress=False), CFG, env_factory=factory)
+    assert all(r.success == 1.0 for r in ex.records)
+    rnd = run_split(RandomActor(0), ds, "val_seen", RunSettings(num_envs=4, progress=False), CFG, env_factory=factory)
+    assert np.mean([r.success for r in rnd.records]) < 0.5
+    with pytest.raises(RuntimeError, match="bind_env"):
+        ExpertActor().act({}, np.zeros(1, bool), True)

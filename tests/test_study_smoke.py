@@ -59,7 +59,7 @@ def test_study_smoke_on_fakes(tmp_path):
     assert set(res["transfer"]) == {"zero_shot", "finetune"}
     text = report.read_text()
     for title in ("Table 1", "Distance-stratified", "Memory matters", "Context length", "WSLA ablation", "Efficiency",
-                  "Transfer", "paper"):
+                  "Transfer", "paper", "Expert (OVON teacher"):
         assert title in text, title
     rep = tmp_path / "s" / "report"
     for png in ("context_scaling.png", "efficiency.png", "efficiency_ours.png"):

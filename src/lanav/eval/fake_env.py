@@ -104,6 +104,9 @@ class FakeVectorEnv:
         info["_final"] = final
         return self._obs(), np.zeros(N, np.float32), final, np.zeros(N, bool), info
 
+    def expert_action(self, kind: str = "oracle"):
+        return np.where(self.togo > 0, 1, 0).astype(np.int64)
+
     def current_episodes(self):
         return [e if e is not None else FakeEpisode("", "", 0) for e in self.cur]
 

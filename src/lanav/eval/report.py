@@ -45,6 +45,18 @@ def _section_table1(res: Mapping) -> list[str]:
     n = next(iter(res["per_checkpoint"].values()))["splits"] if res["per_checkpoint"] else {}
     lines = ["## Table 1: policy backbones (SR / SPL per split, Avg = mean SR over the three splits)", "",
              table1(rows, VAL_SPLITS, n_episodes={k: v["n"] for k, v in n.items()}), ""]
+    refs = res.get("references") or {}
+    if refs:
+        titles = {"teacher": "Expert (OVON teacher, privileged)", "random": "Random policy"}
+        rrows = []
+        for kind, d in refs.items():
+            cells = [titles.get(kind, kind)]
+            for sp in VAL_SPLITS:
+                v = d["splits"].get(sp)
+                cells += [_f(v["sr"]), _f(v["spl"])] if v else ["-", "-"]
+            rrows.append(cells + [_f(d["avg_sr"])])
+        head = ["Reference (same episodes)"] + [f"{t} {m}" for t in ("VAL SEEN", "VAL SEEN SYN", "VAL UNSEEN") for m in ("SR", "SPL")] + ["Avg SR"]
+        lines += [markdown_table(head, rrows), ""]
     ours = {r.backbone: r.avg_sr.mean for r in rows}
     if ours:
         order = sorted(ours, key=lambda b: -ours[b])

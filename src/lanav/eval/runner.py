@@ -184,6 +184,9 @@ def _run_episodes(actor, dataset, split, todo, settings, sim_config, jsonl, env_
         obs = env.reset()
         if isinstance(obs, tuple):
             obs = obs[0]
+        bind = getattr(actor, "bind_env", None)
+        if bind is not None:      # actors that read the simulator (the expert baseline)
+            bind(env)
         actor.reset(n_env)
         remaining = {episode_key(e.scene_id, e.episode_id) for e in todo}
         max_steps = int(getattr(sim_config, "max_steps", 500))

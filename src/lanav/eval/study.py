@@ -255,7 +255,28 @@ class Study:
         for bb in self.cfg.backbones:
             names = [n for n, run in self.main_runs().items() if run["backbone"] == bb]
             rows.append(seed_row([(bb, self._summaries(n, opts)) for n in names]).to_json())
-        return {"per_checkpoint": per, "table1": rows, "options": asdict(opts)}
+        return {"per_checkpoint": per, "table1": rows, "options": asdict(opts), "references": self.references(opts)}
+
+    def references(self, opts: EvalOptions) -> dict:
+        """The teacher expert and a random policy on the same episodes (the benchmark's ceiling and floor)."""
+        from lanav.eval.baselines import ExpertActor, RandomActor
+        from lanav.eval.evaluate import open_split
+        from lanav.eval.loading import eval_sim_config
+        from lanav.eval.metrics import macro_average, summarize
+        from lanav.eval.runner import RunSettings, run_split
+
+        sim = eval_sim_config(self.base_config(), opts.sliding, opts.max_steps)
+        out = {}
+        for kind, actor in (("teacher", ExpertActor("teacher")), ("random", RandomActor(opts.seed))):
+            sums = {}
+            for sp in opts.splits:
+                ds = (self.datasets or {}).get(sp) or open_split(sp, opts.dataset_root, opts.style)
+                rs = RunSettings(num_envs=opts.num_envs, num_episodes=opts.num_episodes, progress=False, seed=opts.seed)
+                jl = self.out / "eval" / f"reference-{kind}" / opts.tag() / f"{sp}.jsonl"
+                sums[sp] = summarize(run_split(actor, ds, sp, rs, sim, jsonl=jl, env_factory=self.env_factory).records)
+            avg = macro_average(sums) if all(sp in sums for sp in VAL_SPLITS) else (float("nan"), float("nan"))
+            out[kind] = {"splits": {k: v.to_json() for k, v in sums.items()}, "avg_sr": avg[0], "avg_spl": avg[1]}
+        return out
 
     def _summaries(self, name: str, opts: EvalOptions, hssd: bool = False):
         run = self._run_by_name(name)
