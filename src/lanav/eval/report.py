@@ -109,7 +109,9 @@ def _section_memory(res: Mapping) -> list[str]:
 def _section_context(res: Mapping) -> list[str]:
     return ["## Context length (SR averaged over the splits against l_test, one curve per l_train)", "",
             "l_test: the Transformer's attention window; for recurrent backbones the output is recomputed from a zero "
-            "state over the last l_test tokens (lanav.eval.context). l_test at or above the episode cap changes nothing.", "",
+            "state over the last l_test tokens (lanav.eval.context). l_test at or above the episode cap changes nothing. "
+            "In training, l_train is the Transformer's window; for recurrent backbones it is the rollout (truncated "
+            "back-propagation) length, since the trainer carries their state across rollouts.", "",
             res["table"], "", "![context scaling](context_scaling.png)", ""]
 
 
