@@ -8,7 +8,8 @@ Cases (offline encoders everywhere: the trainable CNN and cached MiniLM text):
     cpu          the cpu preset as is
     paper_l100   paper dims: d=512, 4 layers, 32 envs, context = rollout length l = 100
     paper_l500   the same with l = 500
-Each case runs ``--warmup`` untimed updates then ``--updates`` timed ones per stage, from a fresh
+Columns "steps/s" (wall) and "/cpu-s" (env steps per second of this process's CPU time: on a shared
+machine the wall rate understates a dedicated one). Each case runs ``--warmup`` untimed updates then ``--updates`` timed ones per stage, from a fresh
 trainer (the default dataset is generated first if needed, outside the timing). Columns: env
 steps/s, and shares of the iteration in simulation (env.step), the expert (DAgger labels), encoders
 (encode_obs: text cache, frozen features), policy forward while acting, and in the update the
@@ -56,6 +57,9 @@ def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: 
         kw["make_env"] = lambda c, n, seed: CorridorVectorEnv(n, length=9, max_steps=c.sim.max_steps, size=c.sim.width, seed=seed)
     with tempfile.TemporaryDirectory() as out:
         tr = Trainer(cfg, out_dir=out, **kw)
+        ds = getattr(tr.env, "dataset", None)
+        for sid in getattr(ds, "scene_ids", []):   # build every home now: lazy loading is not per-step sim cost
+            ds.home(sid)
         opt = tr.make_optimizer(stage)
         n_updates = tr.stage_updates(stage)
         tr._start_segment(0, 0)
@@ -63,10 +67,10 @@ def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: 
             tr._one_update(stage, opt, u, n_updates)
         tr.timings.clear()
         tr.collector.timings.clear()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for u in range(updates):
             tr._one_update(stage, opt, warmup + u, n_updates)
-        total = time.perf_counter() - t0
+        total, cpu = time.perf_counter() - t0, time.process_time() - c0
         tr.close()
     t = dict(tr.collector.timings)
     t.update({k: tr.timings.get(k, 0.0) for k in ("forward", "backward", "allreduce", "optimizer")})
@@ -74,6 +78,7 @@ def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: 
     row = {"case": name, "stage": stage, "backbone": backbone, "bf16": bf16, "num_envs": tr.N, "rollout_length": tr.T,
            "d_model": cfg.model.d_model, "n_layers": cfg.model.n_layers, "resolution": f"{cfg.sim.width}x{cfg.sim.height}",
            "updates": updates, "env_steps": steps, "seconds": total, "steps_per_s": steps / total,
+           "cpu_seconds": cpu, "steps_per_cpu_s": steps / cpu,
            "params": sum(p.numel() for p in tr.policy.parameters() if p.requires_grad), "fake_env": fake_env}
     for k in PHASES:
         row[f"share_{k}"] = t.get(k, 0.0) / total
@@ -119,10 +124,11 @@ def bf16_curve(updates: int, fake_env: bool, backbone: str, overrides: list[str]
 
 
 def print_table(rows: list[dict]) -> None:
-    cols = ["case", "stage", "N", "l", "steps/s"] + [p[:7] for p in PHASES] + ["other"]
+    cols = ["case", "stage", "N", "l", "steps/s", "/cpu-s"] + [p[:7] for p in PHASES] + ["other"]
     print(" ".join(f"{c:>10}" for c in cols))
     for r in rows:
-        vals = [r["case"], r["stage"], r["num_envs"], r["rollout_length"], f"{r['steps_per_s']:.0f}"]
+        vals = [r["case"], r["stage"], r["num_envs"], r["rollout_length"], f"{r['steps_per_s']:.0f}",
+                f"{r['steps_per_cpu_s']:.0f}"]
         vals += [f"{100 * r[f'share_{p}']:.1f}%" for p in PHASES] + [f"{100 * r['share_other']:.1f}%"]
         print(" ".join(f"{v:>10}" for v in vals), flush=True)
 
@@ -131,8 +137,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
     ap.add_argument("--stages", nargs="+", default=["dagger", "ppo"], choices=["dagger", "ppo"])
-    ap.add_argument("--updates", type=int, default=2)
+    ap.add_argument("--updates", type=int, default=1)
     ap.add_argument("--warmup", type=int, default=1)
+    ap.add_argument("--envs", type=int, default=0, help="override rollout.num_envs of every case (0: keep)")
     ap.add_argument("--backbone", default="wsla")
     ap.add_argument("--bf16", action="store_true", help="also run every case with bf16 autocast")
     ap.add_argument("--fake-env", action="store_true")
@@ -162,7 +169,8 @@ def main(argv=None) -> int:
         for stage in args.stages:
             for bf16 in ([False, True] if args.bf16 else [False]):
                 print(f"... {name} {stage} bf16={bf16}", file=sys.stderr, flush=True)
-                rows.append(run_case(name, CASES[name], stage, args.updates, args.warmup, args.fake_env, bf16, args.backbone))
+                ov = CASES[name] + ([f"rollout.num_envs={args.envs}"] if args.envs else [])
+                rows.append(run_case(name, ov, stage, args.updates, args.warmup, args.fake_env, bf16, args.backbone))
                 print_table(rows[-1:])
     print()
     print_table(rows)

@@ -133,3 +133,17 @@ def test_schedules():
     assert dagger_beta(0, 0.5, 0.9) == 0.5 and dagger_beta(2, 0.5, 0.5) == 0.125 and dagger_beta(3, 0.3, 1.0) == 0.3
     with pytest.raises(ValueError, match="beta"):
         dagger_beta(0, 1.5, 1.0)
+
+
+def test_inflection_weights_and_weighted_dagger_loss():
+    from lanav.train.dagger import inflection_weights
+
+    expert = torch.tensor([[1, 1, 2, 2, 0, 1]])
+    start = torch.tensor([[False, False, False, False, False, True]])
+    w = inflection_weights(expert, start, 3.0)
+    assert w.tolist() == [[1.0, 1.0, 3.0, 1.0, 3.0, 3.0]]
+    assert torch.equal(inflection_weights(expert, start, 1.0), torch.ones(1, 6))
+    lp = torch.log(torch.tensor([[0.5, 0.5, 0.25, 0.5, 0.1, 0.5]], dtype=torch.float64))
+    loss, parts = dagger_loss(lp, torch.zeros_like(lp), torch.ones(1, 6, dtype=torch.bool), 0.0, w)
+    ref = -(lp * w).sum() / w.sum()
+    assert float(parts["nll"]) == pytest.approx(float(ref), rel=1e-12)
