@@ -1,0 +1,67 @@
+"""``lanav train``: argument handling (fast), and the real end-to-end runs (slow)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from lanav.config import ConfigError
+from lanav.train import cli
+
+
+def parse(argv):
+    p = argparse.ArgumentParser()
+    cli.add_arguments(p)
+    return p.parse_args(argv)
+
+
+def test_build_config_applies_backbone_stage_out_and_extras(tmp_path):
+    args = parse(["--preset", "tiny", "--backbone", "transformer", "--stage", "ppo", "--out", str(tmp_path),
+                  "model.d_model=24", "train.inflection_weight=2.5"])
+    cfg = cli.build_config(args)
+    assert cfg.model.backbone == "transformer" and cfg.model.d_model == 24
+    assert cfg.stages == ["ppo"] and cfg.out_dir == str(tmp_path)
+    assert args.extras.inflection_weight == 2.5
+
+
+@pytest.mark.parametrize("bad, match", [(["model.bogus=1"], "model.bogus"), (["train.bogus=1"], "train.bogus"),
+                                        (["model.d_model=big"], "model.d_model")])
+def test_bad_overrides_name_the_key(bad, match):
+    with pytest.raises(ConfigError, match=match):
+        cli.build_config(parse(["--preset", "tiny", *bad]))
+
+
+def test_format_table():
+    res = {"policy": {"sr": 0.25, "spl": 0.1, "soft_spl": 0.3, "episodes": 4.0},
+           "random": {"sr": 0.0, "spl": 0.0, "soft_spl": 0.0, "episodes": 4.0}}
+    text = cli.format_table(res, "val_seen")
+    assert "trained" in text and "25.0%" in text and "4 episodes" in text
+
+
+def _run(argv, timeout):
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    return subprocess.run([sys.executable, "-m", "lanav", "train", *argv], capture_output=True, text=True,
+                          timeout=timeout, env=env)
+
+
+@pytest.mark.slow
+def test_tiny_end_to_end_on_the_embedded_benchmark(tmp_path):
+    r = _run(["--preset", "tiny", "--out", str(tmp_path), "num_threads=1"], timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    res = json.loads((tmp_path / "final_eval.json").read_text())
+    assert set(res["results"]) == {"policy", "random", "expert"}
+    assert (tmp_path / "checkpoints" / "latest.json").is_file()
+
+
+@pytest.mark.slow
+def test_main_job_cpu_preset_beats_random(tmp_path):
+    """The README's main job: the cpu preset trains WSLA and clearly beats a random policy on val_seen."""
+    r = _run(["--preset", "cpu", "--out", str(tmp_path)], timeout=3600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    res = json.loads((tmp_path / "final_eval.json").read_text())["results"]
+    assert res["policy"]["sr"] > res["random"]["sr"] + 0.05, res
