@@ -199,7 +199,10 @@ def test_subset_spreads_over_scenes(tiny, tmp_path):
     ds = EpisodeDataset(tiny, "train")
     sub = ds.subset(4)
     assert len(sub.episodes) == 4 and len(ds.episodes) == 6
-    assert sub.episodes == ds.episodes[:4]  # one scene: file order
+    assert all(e in ds.episodes for e in sub.episodes)
+    idx = [ds.episodes.index(e) for e in sub.episodes]
+    assert idx == sorted(idx) and idx != [0, 1, 2, 3]  # dataset order, not a prefix
+    assert ds.subset(4).episodes == sub.episodes and len(ds.subset(100).episodes) == 6
     assert sub.home(sub.episodes[0].scene_id) is ds.home(ds.episodes[0].scene_id)
 
 

@@ -142,7 +142,7 @@ def run_check(root=None, style: str = "default", splits=SPLITS, episodes: int = 
         first = first or ds
         sub = ds.subset(episodes)
         entry = {"episodes_available": len(ds), "episodes": len(sub), "distance_bins": distance_bins(sub.episodes),
-                 "experts": {}}
+                 "distance_bins_all": distance_bins(ds.episodes), "experts": {}}
         for kind in experts:
             if progress:
                 print(f"  {split}: {kind} over {len(sub)} episodes ...", flush=True)
@@ -158,9 +158,11 @@ def run_check(root=None, style: str = "default", splits=SPLITS, episodes: int = 
 def format_report(report: dict) -> str:
     lines = [f"dataset: {report['root']}"]
     lines.append(f"{'split':<18} {'expert':<8} {'eps':>5} {'SR':>6} {'SPL':>6} {'softSPL':>7} {'steps':>6} "
-                 f"{'coll':>5} {'steps/s':>8}   start bins " + "/".join(BIN_NAMES))
+                 f"{'coll':>5} {'steps/s':>8}   start bins " + "/".join(BIN_NAMES) + " (these episodes; whole split)")
     for split, e in report["splits"].items():
         bins = " / ".join(f"{100 * e['distance_bins'][b]:.0f}%" for b in BIN_NAMES)
+        if "distance_bins_all" in e:
+            bins += "; " + " / ".join(f"{100 * e['distance_bins_all'][b]:.0f}%" for b in BIN_NAMES)
         for kind, r in e["experts"].items():
             lines.append(f"{split:<18} {kind:<8} {r['episodes']:>5} {r['success']:>6.3f} {r['spl']:>6.3f} "
                          f"{r['soft_spl']:>7.3f} {r['num_steps']:>6.1f} {r['collisions']:>5.1f} {r['steps_per_s']:>8.0f}"

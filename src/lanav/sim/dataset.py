@@ -425,10 +425,13 @@ class EpisodeDataset:
 
     def subset(self, n: int) -> "EpisodeDataset":
         """A view with at most ``n`` episodes spread evenly over the scenes (round robin over scenes,
-        each scene's episodes in file order); shares this dataset's home cache."""
+        each scene's episodes in a fixed pseudo-random order, so a prefix of a scene's file, which is
+        ordered by distance bin, does not bias the mix), kept in dataset order; shares this dataset's
+        home cache."""
         if n < 0:
             raise ValueError(f"subset size must be >= 0, got {n}")
-        queues = [list(v) for v in self._by_scene.values()]
+        rng = np.random.default_rng(0)
+        queues = [[v[i] for i in rng.permutation(len(v))] for v in self._by_scene.values()]
         picked: list[Episode] = []
         k = 0
         while len(picked) < min(n, len(self.episodes)):
@@ -436,8 +439,9 @@ class EpisodeDataset:
                 if k < len(q) and len(picked) < n:
                     picked.append(q[k])
             k += 1
+        order = {id(e): k for k, e in enumerate(self.episodes)}
         view = copy.copy(self)
-        view.episodes = picked
+        view.episodes = sorted(picked, key=lambda e: order[id(e)])
         return view
 
     def check_geometry(self) -> None:
