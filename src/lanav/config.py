@@ -110,6 +110,8 @@ class DaggerConfig:
     epochs: int = 1
     num_mini_batch: int = 2
     lr: Optional[float] = None               # None -> optim.lr
+    inflection_weight: float = 1.0           # loss weight of steps where the expert's action changes (Habitat-Web: 3.48)
+    entropy_coef: float = 0.0                # entropy bonus in the DAgger loss
 
 
 @dataclass
