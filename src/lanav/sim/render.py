@@ -351,31 +351,13 @@ def _u8(v):
     return np.uint8(v)
 
 
-@nb.njit(cache=True, parallel=True, fastmath={"nsz", "arcp", "contract", "afn"})
-def render_flat(kind, top, bottom, mat, floor_mat, rgb1, rgb2, rgb1u, rgb2u, pattern, home_off, home_nz, home_nx, home_cell,
+@nb.njit(cache=True, fastmath={"nsz", "arcp", "contract", "afn"})
+def _render_env(n, P, kind, top, bottom, mat, floor_mat, rgb1, rgb2, rgb1u, rgb2u, pattern, home_off, home_nz, home_nx, home_cell,
                 home_wall, env_home, env_x, env_z, env_sin, env_cos, env_table, cam_h, tab_fan_off, fan_sin, fan_cos,
                 fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, pix_tfloor, pix_floor_s16, pix_ceil_rgb, max_fans, rgb, depth,
                 want_depth, mask, active, ceil_rgb, void_rgb, shade_k, period):
-    """Render N envs in one call (see the module doc for the method).
-
-    Homes: the :class:`HomeAtlas` arrays; envs: env_home/env_table int64 [N], env_x/env_z and the
-    sine/cosine of the heading env_sin/env_cos float64 [N], active bool [N] (inactive envs get black
-    frames); tables: the concatenated :class:`CameraTable` arrays (+ per-pixel 1/tan(elevation),
-    floor distance and floor shade). Writes rgb uint8 [N*H*W*3] (flat) and depth float32 [N*H*W]
-    (if want_depth). ``mask`` uint8 [N, H*W] marks pixels drawn by floating spans; it must be all
-    zero on entry and is left all zero.
-
-    Floor and ceiling pixels are drawn lazily, when a floor-standing solid's face (or the void)
-    bounds them, so the march through empty floor cells does no pixel work. Everything is inline
-    (no helper takes an array: numba would reference-count it on every call). Parallel over
-    (env, fan) pairs.
-    """
-    N = env_x.shape[0]
-    P = rgb.shape[0] // (3 * N) if N > 0 else 0
-    total = N * max_fans
-    for q in nb.prange(total):
-        n = q // max_fans
-        f = q - n * max_fans
+    """All fans of env n (see :func:`render_flat`)."""
+    for f in range(max_fans):
         tb = env_table[n]
         f0 = tab_fan_off[tb]
         nf = tab_fan_off[tb + 1] - f0
@@ -655,6 +637,39 @@ def render_flat(kind, top, bottom, mat, floor_mat, rgb1, rgb2, rgb1u, rgb2u, pat
         if floating:
             for k in range(k0, k1):
                 mask[n, k - base] = 0
+
+
+
+
+@nb.njit(cache=True, parallel=True)
+def render_flat(kind, top, bottom, mat, floor_mat, rgb1, rgb2, rgb1u, rgb2u, pattern, home_off, home_nz, home_nx, home_cell,
+                home_wall, env_home, env_x, env_z, env_sin, env_cos, env_table, cam_h, tab_fan_off, fan_sin, fan_cos,
+                fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, pix_tfloor, pix_floor_s16, pix_ceil_rgb, max_fans, rgb, depth,
+                want_depth, mask, active, ceil_rgb, void_rgb, shade_k, period):
+    """Render N envs in one call (see the module doc for the method).
+
+    Homes: the :class:`HomeAtlas` arrays; envs: env_home/env_table int64 [N], env_x/env_z and the
+    sine/cosine of the heading env_sin/env_cos float64 [N], active bool [N] (inactive envs get black
+    frames); tables: the concatenated :class:`CameraTable` arrays (+ per-pixel 1/tan(elevation),
+    floor distance and floor shade). Writes rgb uint8 [N*H*W*3] (flat) and depth float32 [N*H*W]
+    (if want_depth). ``mask`` uint8 [N, H*W] marks pixels drawn by floating spans; it must be all
+    zero on entry and is left all zero.
+
+    Floor and ceiling pixels are drawn lazily, when a floor-standing solid's face (or the void)
+    bounds them, so the march through empty floor cells does no pixel work. Parallel over envs
+    (:func:`_render_env` draws all fans of one env; within it nothing takes an array argument,
+    as numba reference-counts arrays on every call).
+    """
+    N = env_x.shape[0]
+    P = rgb.shape[0] // (3 * N) if N > 0 else 0
+    # one task per env: the per-env function receives its arrays once (numba reference-counts
+    # array arguments on every call, so calling per fan would cost more than it saves)
+    for n in nb.prange(N):
+        _render_env(n, P, kind, top, bottom, mat, floor_mat, rgb1, rgb2, rgb1u, rgb2u, pattern, home_off, home_nz,
+                    home_nx, home_cell, home_wall, env_home, env_x, env_z, env_sin, env_cos, env_table, cam_h,
+                    tab_fan_off, fan_sin, fan_cos, fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, pix_tfloor,
+                    pix_floor_s16, pix_ceil_rgb, max_fans, rgb, depth, want_depth, mask, active, ceil_rgb, void_rgb,
+                    shade_k, period)
 
 
 # ============================================================================ public API
