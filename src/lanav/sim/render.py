@@ -45,9 +45,16 @@ threads).
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 
-import numba as nb
+# The kernels run on numba's OpenMP pool. GNU OpenMP busy-waits between parallel regions by default,
+# which on a small shared machine (and in training, where torch runs between env steps) burns the
+# cores the other work needs; wait passively unless the user chose otherwise. Must be set before the
+# pool starts (the first parallel call).
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numba as nb  # noqa: E402
 import numpy as np
 
 from lanav.sim.types import FLOOR, OUTSIDE, WALL, Home, SimConfig
