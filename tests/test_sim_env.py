@@ -166,3 +166,17 @@ def test_reward_options_from_trainer_style_config():
     assert r.success_reward == 5.0 and r.collision_reward == -0.003 and r.distance_reward_scale == 0.0
     opts.kind = "distance"
     assert reward_config_from(opts).distance_reward_scale == 1.0
+
+
+def test_view_writes_frames_and_maps(tmp_path):
+    from PIL import Image
+
+    from lanav.sim.view import view_episodes
+
+    ds = corridor_dataset(goal_z=3.5, starts=((0.6, 5.5), (0.6, 5.0)), n_episodes=2)
+    files = view_episodes(ds, "val_seen", tmp_path, episodes=2, frames=4, expert="oracle",
+                          config=SimConfig(width=24, height=16))
+    assert len(files) == 6 and all(f.exists() for f in files)
+    strip = np.asarray(Image.open(tmp_path / "val_seen_0_frames.png"))
+    assert strip.shape == (16 + 12, 4 * (24 + 2), 3)     # 4 labelled frames side by side
+    assert np.asarray(Image.open(tmp_path / "val_seen_0_map.png")).ndim == 3
