@@ -40,6 +40,7 @@ from lanav.backbones.cost import cost_table, param_count
 HELP = "speed of the six backbones (training and acting forms), FLOPs/params vs the paper, weight-read bound"
 
 LA_FAMILY = ("linear_transformer", "deltanet", "gated_deltanet", "wsla")
+SECTIONS = ("train", "kernels", "acting", "cost", "weights")
 
 
 @dataclass
@@ -62,6 +63,7 @@ class BackboneBenchConfig:
     threads: int = 1
     device: str = "cpu"
     backbones: tuple[str, ...] = BACKBONES
+    sections: tuple[str, ...] = ("train", "kernels", "acting", "cost", "weights")
 
     @classmethod
     def quick(cls) -> "BackboneBenchConfig":
@@ -258,15 +260,20 @@ def run(cfg: BackboneBenchConfig, json_path: str | Path | None = None, out=None)
     old_threads = torch.get_num_threads()
     torch.set_num_threads(cfg.threads)
     try:
+        unknown = set(cfg.sections) - set(SECTIONS)
+        if unknown:
+            raise ValueError(f"unknown sections {sorted(unknown)}; known: {', '.join(SECTIONS)}")
+        on = set(cfg.sections)
         n_act = sum(len(cfg.act_ls) * len(cfg.recompute_batches if o.get("acting") == "recompute" else cfg.act_batches)
                     for _, _, o in _act_variants(cfg))
-        prog = Progress(len(cfg.backbones) + 1 + n_act + 1)
+        prog = Progress(len(cfg.backbones) * ("train" in on) + ("kernels" in on) + n_act * ("acting" in on)
+                        + ("weights" in on))
         t0 = time.perf_counter()
-        train = bench_train(cfg, prog)
-        kernels = bench_kernels(cfg, prog)
-        acting = bench_acting(cfg, prog)
-        cost = cost_table(cfg.act_ls, cfg.d_model, cfg.n_layers, names=cfg.backbones)
-        weights = bench_weight_read(cfg, acting, prog)
+        train = bench_train(cfg, prog) if "train" in on else []
+        kernels = bench_kernels(cfg, prog) if "kernels" in on else []
+        acting = bench_acting(cfg, prog) if "acting" in on else []
+        cost = cost_table(cfg.act_ls, cfg.d_model, cfg.n_layers, names=cfg.backbones) if "cost" in on else []
+        weights = bench_weight_read(cfg, acting, prog) if "weights" in on else {}
         result = {
             "config": {**asdict(cfg)},
             "env": {"torch": torch.__version__, "python": platform.python_version(), "machine": platform.machine(),
@@ -309,6 +316,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="cpu", help="torch device (default cpu)")
     parser.add_argument("--backbones", default=",".join(BACKBONES),
                         help=f"comma-separated subset of {','.join(BACKBONES)}")
+    parser.add_argument("--sections", default=",".join(SECTIONS),
+                        help=f"comma-separated subset of {','.join(SECTIONS)} (weights uses acting's WSLA row)")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -319,6 +328,10 @@ def main(args: argparse.Namespace) -> int:
         raise SystemExit(f"--backbones: unknown {unknown or names}; known: {', '.join(BACKBONES)}")
     if args.threads < 1:
         raise SystemExit(f"--threads must be >= 1, got {args.threads}")
-    cfg.backbones, cfg.threads, cfg.device = names, args.threads, args.device
+    sections = tuple(n.strip() for n in args.sections.split(",") if n.strip())
+    bad = [n for n in sections if n not in SECTIONS]
+    if bad or not sections:
+        raise SystemExit(f"--sections: unknown {bad or sections}; known: {', '.join(SECTIONS)}")
+    cfg.backbones, cfg.threads, cfg.device, cfg.sections = names, args.threads, args.device, sections
     run(cfg, args.json)
     return 0
