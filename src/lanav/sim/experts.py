@@ -17,7 +17,7 @@ revealed at every call by a 42-degree, 3 m visibility cone (rays stop at the fir
 0.5 m around the agent is revealed too). Frontiers are known navigable cells next to unknown cells.
 While the goal is farther than 3.5 m (geodesic, privileged), it walks to the cheapest frontier,
 costed in steps: forward steps along the geodesic over the *known* navigable cells plus the turns
-needed to face it, among frontiers at least 1.5 m away when there are any (nearer ones get revealed
+needed to face it, among frontiers at least 2.5 m away when there are any (nearer ones get revealed
 on the way; chasing them makes the agent dither). It replans only when it reached that frontier or
 stopped getting closer to it (then the frontier's 0.5 m neighbourhood is given up). Once the goal's
 nearest view point is within 3.5 m it beelines along the true shortest path; within
@@ -56,7 +56,7 @@ class ExpertConfig:
     visibility: float = 3.0              # metres
     beeline_distance: float = 3.5        # geodesic metres to a goal view point that ends exploring
     near_reveal: float = 0.5             # metres revealed all around the agent (its own footprint)
-    min_frontier_distance: float = 1.5   # prefer frontiers at least this far (geodesic): nearer ones get
+    min_frontier_distance: float = 2.5   # prefer frontiers at least this far (geodesic): nearer ones get
                                          # revealed by walking, and chasing them makes the agent dither
 
 
