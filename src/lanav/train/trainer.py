@@ -290,7 +290,7 @@ class Trainer:
         info = self.ctx.mean_scalars(info)
         sps = self.log.steps_per_second(c.env_steps)
         scalars = dict(info, **{f"episode_{k}" if k not in ("sr", "spl") else k: v for k, v in ep.items()},
-                       steps_per_s=sps, update=c.update)
+                       steps_per_s=sps, update=c.update, **self.time_shares())
         self.log.scalars(f"train_{stage}", c.env_steps, scalars)
         if self.cfg.logging.progress:
             loss_key = "nll" if stage == "dagger" else "loss"
@@ -298,6 +298,16 @@ class Trainer:
             if ep.get("episodes", 0) > 0:
                 extra += f"  SR {ep['sr']:.2f}  SPL {ep['spl']:.2f}  ({int(ep['episodes'])} eps)"
             self.log.progress(c.env_steps, stage, extra)
+
+    def time_shares(self) -> dict[str, float]:
+        """Cumulative share of the iteration time per phase (simulation, expert, encoders, acting,
+        update forward / backward / all-reduce / optimiser)."""
+        t = dict(self.collector.timings)
+        t.update({k: self.timings.get(k, 0.0) for k in ("forward", "backward", "allreduce", "optimizer")})
+        total = self.timings.get("collect", 0.0) + self.timings.get("learn", 0.0)
+        if total <= 0:
+            return {}
+        return {f"time_share_{k}": v / total for k, v in t.items()}
 
     def _segment_end(self, opt) -> None:
         c, cfg = self.counters, self.cfg
