@@ -16,6 +16,10 @@ Sections (each printed as a table and stored in the JSON):
 Targets (reported, not asserted): linear-attention acting latency flat in l (l=1000 within 15% of
 l=100); WSLA's batch-1 step within 3x of the weight-read time.
 
+Memory: the full run's training rows keep the autograd graph of B*T = 16,000 tokens. WSLA's (16
+sub-head states of 128 x 128 per layer inside the chunked kernel) passed 14.7 GB resident on a CPU and
+was OOM-killed on a 24 GB machine shared with other jobs; ``--backbones`` / ``--sections`` run subsets.
+
 Times are medians over repeats after one warm-up call (the full run's training rows: one call, no
 warm-up, as each takes minutes on a CPU), with ``threads`` intra-op threads (default 1:
 the numbers are single-core and not disturbed by other jobs competing for the cores).
