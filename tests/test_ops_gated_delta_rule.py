@@ -246,3 +246,58 @@ def test_short_sequences(T):
     o_ref, _ = naive.naive_linear_attn(qp, kp, v, episode_start=es)
     o, _ = ops.chunk_linear_attn(qp, kp, v, episode_start=es)
     assert rel(o, o_ref) < 1e-10
+
+
+@pytest.mark.parametrize("gated", [True, False])
+@pytest.mark.parametrize("group_elements", [1, 1 << 24])  # one chunk per group, and all chunks in one group
+def test_memory_lean_backward_equals_plain_graph_fp64(gated, group_elements, monkeypatch):
+    """The hand-written, recomputing backward (default) against autograd through every intermediate."""
+    from lanav.ops import gated_delta_rule as gdr
+    monkeypatch.setattr(gdr, "GROUP_ELEMENTS", group_elements)
+    q, k, v, g, beta, h0, es = make(B=3, T=53, H=2, K=6, V=5, seed=21, p_start=0.1, gated=gated, strong=True)
+    gen = torch.Generator().manual_seed(4)
+    w_o = torch.randn(3, 53, 2, 5, generator=gen, dtype=torch.float64)
+    w_s = torch.randn(3, 2, 6, 5, generator=gen, dtype=torch.float64)
+    names = "q k v g beta h0".split()
+
+    def grads(lean, starts, with_state=True):
+        leaves = [None if x is None else x.clone().requires_grad_(True) for x in (q, k, v, g, beta, h0)]
+        o, s = ops.chunk_gated_delta_rule(*leaves[:5], initial_state=leaves[5], output_final_state=with_state,
+                                          episode_start=starts, chunk_size=16, memory_lean=lean)
+        loss = (o * w_o).sum() + ((s * w_s).sum() if with_state else 0.0)
+        used = [x for x in leaves if x is not None]
+        return o.detach(), torch.autograd.grad(loss, used)
+
+    for starts in (es, None):
+        for with_state in (True, False):
+            o_l, g_l = grads(True, starts, with_state)
+            o_p, g_p = grads(False, starts, with_state)
+            assert torch.equal(o_l, o_p)
+            for name, a, b in zip([n for n in names if not (n == "g" and not gated)], g_l, g_p):
+                assert rel(a, b) < 1e-12, (name, starts is None, with_state)
+
+
+def test_memory_lean_saves_less_than_plain_graph():
+    """What autograd keeps alive after the forward: the lean path must hold a small fraction of the plain graph's
+    bytes (inputs + one [B, H, K, V] state per chunk + the [C, C] UT inverses)."""
+    q, k, v, g, beta, h0, _ = make(B=2, T=256, H=2, K=32, V=32, dtype=torch.float32, seed=2)
+
+    def saved_bytes(lean):
+        seen, total = set(), 0
+
+        def pack(t):
+            nonlocal total
+            key = (t.untyped_storage().data_ptr(), t.dtype)
+            if key not in seen:
+                seen.add(key)
+                total += t.untyped_storage().nbytes()
+            return t
+
+        leaves = [x.clone().requires_grad_(True) for x in (q, k, v, g, beta, h0)]
+        with torch.autograd.graph.saved_tensors_hooks(pack, lambda t: t):
+            o, s = ops.chunk_gated_delta_rule(*leaves[:5], initial_state=leaves[5], output_final_state=True,
+                                              chunk_size=64, memory_lean=lean)
+        return total
+
+    lean, plain = saved_bytes(True), saved_bytes(False)
+    assert lean < 0.35 * plain, (lean, plain)

@@ -16,7 +16,12 @@ Chunked form (chunk C; N chunks; per chunk, all chunks at once in batched matmul
 Then the only sequential part, two matmuls per chunk (S_n = state entering chunk n):
     V'_n = U_n - W_n S_n;   S_{n+1} = c exp(G_last) S_n + Kd_n^T V'_n
 and, for every chunk at once after the loop, O = (Q exp(G) f) S_n + P V'_n. T is padded to a multiple of C with beta = 0,
-g = 0, k = q = v = 0 (padding changes nothing). Gates, decays and the state are computed in float32
+g = 0, k = q = v = 0 (padding changes nothing).
+
+Memory: with autograd on, the chunked form runs as one autograd Function (``_LeanChunk``) that saves only its inputs
+and the state entering each chunk; the backward runs the state-gradient recursion by hand and recomputes the
+chunk-local part (D, the UT transform, P, ...) a group of chunks at a time. Forward temporaries are also bounded by
+that group size. ``memory_lean=False`` gives the plain graph (kept for tests and comparisons). Gates, decays and the state are computed in float32
 (float64 stays float64); the output is cast back to the input dtype.
 
 On CUDA with fla importable both functions call fla's Triton kernels instead (see ``fla_glue``).
@@ -29,7 +34,7 @@ from torch import Tensor
 
 from lanav.ops import backend
 from lanav.ops.checks import check_gate, check_qkv, check_state
-from lanav.ops.segments import (ChunkSegments, check_cu_seqlens, check_episode_start, chunk_segments, pack_cu_seqlens,
+from lanav.ops.segments import (check_cu_seqlens, check_episode_start, chunk_segments, pack_cu_seqlens,
                                 pad_time, unpack_cu_seqlens)
 from lanav.ops.tri_inverse import unit_lower_inverse
 
@@ -62,7 +67,7 @@ def _via_unpacked(fn, q, k, v, g, beta, cu, kwargs):
 def chunk_gated_delta_rule(q: Tensor, k: Tensor, v: Tensor, g: Tensor | None, beta: Tensor, scale: float | None = None,
                            initial_state: Tensor | None = None, output_final_state: bool = False,
                            cu_seqlens: Tensor | None = None, episode_start: Tensor | None = None,
-                           chunk_size: int = 64) -> tuple[Tensor, Tensor | None]:
+                           chunk_size: int = 64, memory_lean: bool = True) -> tuple[Tensor, Tensor | None]:
     """Chunked gated delta rule.
 
     Args:
@@ -71,7 +76,9 @@ def chunk_gated_delta_rule(q: Tensor, k: Tensor, v: Tensor, g: Tensor | None, be
         initial_state: [B, H, K, V] (or [N, H, K, V] with cu_seqlens);
         cu_seqlens: long [N + 1] offsets of N sequences packed in a batch of 1 (fla's varlen convention);
         episode_start: bool [B, T], True = the state is zero before that token;
-        chunk_size: 16, 32, 64 (any positive int works on the PyTorch path).
+        chunk_size: 16, 32, 64 (any positive int works on the PyTorch path);
+        memory_lean: (PyTorch path, with autograd) keep only the inputs and one state per chunk for the backward
+            and recompute the rest there (same gradients); False lets autograd keep every intermediate.
     Returns:
         o [B, T, H, V] in q's dtype; final state [B, H, K, V] (float32, or float64 for float64 inputs) if
         ``output_final_state`` else None.
@@ -87,14 +94,15 @@ def chunk_gated_delta_rule(q: Tensor, k: Tensor, v: Tensor, g: Tensor | None, be
     backend.record("chunk_gated_delta_rule", backend.TORCH)
     if cu is not None:
         o, s = _via_unpacked(_chunk_torch, q, k, v, g, beta, cu,
-                             dict(scale=scale, initial_state=initial_state, episode_start=None, chunk_size=chunk_size))
+                             dict(scale=scale, initial_state=initial_state, episode_start=None, chunk_size=chunk_size,
+                                  memory_lean=memory_lean))
     else:
         o, s = _chunk_torch(q, k, v, g, beta, scale=scale, initial_state=initial_state, episode_start=episode_start,
-                            chunk_size=chunk_size)
+                            chunk_size=chunk_size, memory_lean=memory_lean)
     return o, (s if output_final_state else None)
 
 
-def _chunk_torch(q, k, v, g, beta, scale, initial_state, episode_start, chunk_size):
+def _chunk_torch(q, k, v, g, beta, scale, initial_state, episode_start, chunk_size, memory_lean=True):
     B, T, H, K = q.shape
     V = v.shape[-1]
     out_dtype, dt = q.dtype, _work_dtype(q)
@@ -112,52 +120,205 @@ def _chunk_torch(q, k, v, g, beta, scale, initial_state, episode_start, chunk_si
     def gate(x: Tensor | None) -> Tensor:  # [B, T, H] -> [N, B, H, C]
         if x is None:
             return torch.zeros(N, B, H, C, dtype=dt, device=q.device)
-        return pad_time(x.to(dt), pad).view(B, N, C, H).permute(1, 0, 3, 2)
+        return pad_time(x.to(dt), pad).view(B, N, C, H).permute(1, 0, 3, 2).contiguous()
 
     qc, kc, vc = heads(q, K) * scale, heads(k, K), heads(v, V)
     gc, bc = gate(g), gate(beta)
-    G = gc.cumsum(-1)  # [N, B, H, C]
-
-    seg: ChunkSegments | None = None
+    masks: tuple[Tensor, ...] = ()
     if episode_start is not None and bool(episode_start.any()):
         seg = chunk_segments(pad_time(episode_start, pad, False), C)
         # [B, N, ...] -> [N, B, 1, ...] (broadcast over heads)
-        seg = ChunkSegments(*(x.transpose(0, 1).unsqueeze(2) for x in (seg.same, seg.first, seg.last, seg.carry)))
-    causal = torch.ones(C, C, dtype=torch.bool, device=q.device).tril()
-    valid = causal if seg is None else (seg.same & causal)  # [C, C] or [N, B, 1, C, C]
-    D = torch.exp((G.unsqueeze(-1) - G.unsqueeze(-2)).masked_fill(~valid, float("-inf")))  # [N, B, H, C, C]
-    strict = torch.ones(C, C, dtype=torch.bool, device=q.device).tril(-1)
+        masks = tuple(x.transpose(0, 1).unsqueeze(2).contiguous() for x in (seg.same, seg.first, seg.last, seg.carry))
+    S0 = (torch.zeros(B, H, K, V, dtype=dt, device=q.device) if initial_state is None
+          else initial_state.to(device=q.device, dtype=dt))
+    group = _group_size(N, B * H * C * (C + K + V))
+    inputs = (qc, kc, vc, gc, bc, S0)
+    if memory_lean and torch.is_grad_enabled() and any(x.requires_grad for x in inputs):
+        o, S = _LeanChunk.apply(group, *inputs, *masks)
+    else:
+        o, _, S, _ = _chunk_groups(qc, kc, vc, gc, bc, S0, masks, group)
+    o = o.permute(1, 0, 3, 2, 4).reshape(B, N * C, H, V)[:, :T]
+    return o.to(out_dtype), S
 
+
+# Chunks per group: the chunk-local tensors of one group ([G, B, H, C, C + K + V] and a few of that size) stay
+# under about this many elements, so neither the forward's temporaries nor one group's recompute graph in the
+# backward grows with T (the group is all chunks at small sizes: the batched matmuls stay large).
+GROUP_ELEMENTS = 1 << 24
+
+
+def _group_size(N: int, per_chunk: int) -> int:
+    return max(1, min(N, GROUP_ELEMENTS // max(per_chunk, 1)))
+
+
+def _chunk_local(qc, kc, vc, gc, bc, masks, inv=None) -> dict[str, Tensor]:
+    """Everything of a run of chunks that does not need the entering state, for G chunks at once.
+
+    qc (scaled), kc [G, B, H, C, K]; vc [G, B, H, C, V]; gc, bc [G, B, H, C]; masks () or (same [G, B, 1, C, C],
+    first, last [G, B, 1, C], carry [G, B, 1]); ``inv`` the UT inverse if already known (the backward).
+    Returns a dict: U [.., C, V], W [.., C, K], P [.., C, C], Qg [.., C, K], Kd_t [.., K, C], carry [G, B, H, 1, 1]
+    (see the module docstring) and the intermediates the hand-written backward reads: G, D, kk, QK, eG_f, kd_w, rhs,
+    inv, UW.
+    """
+    C, K, V = kc.shape[-2], kc.shape[-1], vc.shape[-1]
+    same, first, last, carry_seg = masks if masks else (None, None, None, None)
+    G = gc.cumsum(-1)  # [G, B, H, C]
+    causal = torch.ones(C, C, dtype=torch.bool, device=qc.device).tril()
+    valid = causal if same is None else (same & causal)
+    D = torch.exp((G.unsqueeze(-1) - G.unsqueeze(-2)).masked_fill(~valid, float("-inf")))  # [G, B, H, C, C]
     kk = kc @ kc.transpose(-1, -2)
-    A = (bc.unsqueeze(-1) * kk * D).masked_fill(~strict, 0.0)
+    if inv is None:
+        strict = torch.ones(C, C, dtype=torch.bool, device=qc.device).tril(-1)
+        inv = unit_lower_inverse((bc.unsqueeze(-1) * kk * D).masked_fill(~strict, 0.0))  # (I + A)^-1
     eG = torch.exp(G)
-    eG_f = eG if seg is None else eG * seg.first
+    eG_f = eG if first is None else eG * first
     rhs = torch.cat([bc.unsqueeze(-1) * vc, (bc * eG_f).unsqueeze(-1) * kc], dim=-1)
-    U, W = (unit_lower_inverse(A) @ rhs).split([V, K], dim=-1)  # (I + A)^-1 [beta V | beta K exp(G) f]
-
-    P = (qc @ kc.transpose(-1, -2)) * D  # [N, B, H, C, C]
+    UW = inv @ rhs  # [U | W] = (I + A)^-1 [beta V | beta K exp(G) f]
+    U, W = UW.split([V, K], dim=-1)
+    QK = qc @ kc.transpose(-1, -2)
+    P = QK * D
     Qg = qc * eG_f.unsqueeze(-1)  # queries that read the entering state
     G_last = G[..., -1:]
     kd_w = torch.exp(G_last - G)
-    if seg is not None:
-        kd_w = kd_w * seg.last
-    Kd_t = (kc * kd_w.unsqueeze(-1)).transpose(-1, -2)  # [N, B, H, K, C]: keys that reach the leaving state
-    carry = torch.exp(G_last).unsqueeze(-1)  # [N, B, H, 1, 1]
-    if seg is not None:
-        carry = carry * seg.carry[..., None, None]
+    if last is not None:
+        kd_w = kd_w * last
+    Kd_t = (kc * kd_w.unsqueeze(-1)).transpose(-1, -2)  # keys that reach the leaving state
+    carry = torch.exp(G_last).unsqueeze(-1)  # [G, B, H, 1, 1]
+    if carry_seg is not None:
+        carry = carry * carry_seg[..., None, None]
+    return dict(U=U, W=W, P=P, Qg=Qg, Kd_t=Kd_t, carry=carry, G=G, D=D, kk=kk, QK=QK, eG_f=eG_f, kd_w=kd_w, rhs=rhs,
+                inv=inv, UW=UW)
 
-    S = (torch.zeros(B, H, K, V, dtype=dt, device=q.device) if initial_state is None
-         else initial_state.to(device=q.device, dtype=dt))
-    U_n, W_n, Kd_n, carry_n = U.unbind(0), W.unbind(0), Kd_t.unbind(0), carry.unbind(0)
-    states, v_new = [], []
-    for n in range(N):  # the only sequential part: two matmuls per chunk
-        states.append(S)
-        vn = U_n[n] - W_n[n] @ S  # V' [B, H, C, V]
+
+def _scan(L: dict[str, Tensor], S: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """The sequential part over the G chunks of ``L`` (from :func:`_chunk_local`), entering state S [B, H, K, V].
+    Returns o [G, B, H, C, V], the entering states [G, B, H, K, V] and the leaving state."""
+    U, W, Kd_t, carry = L["U"], L["W"], L["Kd_t"], L["carry"]
+    entering, v_new = [], []
+    for n in range(U.shape[0]):  # two matmuls per chunk
+        entering.append(S)
+        vn = U[n] - W[n] @ S  # V' [B, H, C, V]
         v_new.append(vn)
-        S = carry_n[n] * S + Kd_n[n] @ vn
-    o = Qg @ torch.stack(states) + P @ torch.stack(v_new)  # [N, B, H, C, V], all chunks at once
-    o = o.permute(1, 0, 3, 2, 4).reshape(B, N * C, H, V)[:, :T]
-    return o.to(out_dtype), S
+        S = carry[n] * S + Kd_t[n] @ vn
+    St = torch.stack(entering)
+    return L["Qg"] @ St + L["P"] @ torch.stack(v_new), St, S  # the outputs of all chunks at once
+
+
+def _chunk_groups(qc, kc, vc, gc, bc, S, masks, group, keep_inv=False):
+    """The chunked recurrence over all N chunks, ``group`` chunks' local parts at a time. Returns o [N, B, H, C, V],
+    the entering states [N, B, H, K, V], the final state [B, H, K, V] and (``keep_inv``) the UT inverses."""
+    N = qc.shape[0]
+    outs, states, invs = [], [], []
+    for a in range(0, N, group):
+        sl = slice(a, min(a + group, N))
+        L = _chunk_local(qc[sl], kc[sl], vc[sl], gc[sl], bc[sl], tuple(m[sl] for m in masks))
+        o, St, S = _scan(L, S)
+        outs.append(o)
+        states.append(St)
+        if keep_inv:
+            invs.append(L["inv"])
+        del L
+    return torch.cat(outs), torch.cat(states), S, (torch.cat(invs) if keep_inv else None)
+
+
+def _local_backward(L: dict[str, Tensor], qc, kc, vc, bc, masks, dU, dW, dP, dQg, dKd_t, dcarry):
+    """Gradients of the chunk-local part (:func:`_chunk_local`) by hand: from the gradients of its outputs
+    U, W, P, Qg, Kd_t, carry to those of qc, kc, vc, gc, bc. The UT step uses d(I + A)^-1 = -X dA X, so
+    dA = -(X^T dUW) UW^T = -drhs UW^T on the strict lower triangle."""
+    V = vc.shape[-1]
+    first, last = (masks[1], masks[2]) if masks else (None, None)
+    D, kk, QK, eG_f, kd_w, inv, UW = L["D"], L["kk"], L["QK"], L["eG_f"], L["kd_w"], L["inv"], L["UW"]
+    # Qg = qc * eG_f;  P = QK * D
+    dq = dQg * eG_f.unsqueeze(-1)
+    deG_f = (dQg * qc).sum(-1)
+    dQK = dP * D
+    dq = dq + dQK @ kc
+    dk = dQK.transpose(-1, -2) @ qc
+    dD = dP * QK
+    # UW = inv @ rhs, rhs = [beta v | beta eG_f k]
+    drhs = inv.transpose(-1, -2) @ torch.cat([dU, dW], dim=-1)
+    dA = torch.tril(-(drhs @ UW.transpose(-1, -2)), diagonal=-1)
+    drv, drk = drhs.split([V, kc.shape[-1]], dim=-1)
+    dv = drv * bc.unsqueeze(-1)
+    db = (drv * vc).sum(-1)
+    dk = dk + drk * (bc * eG_f).unsqueeze(-1)
+    dbe = (drk * kc).sum(-1)
+    db = db + dbe * eG_f
+    deG_f = deG_f + dbe * bc
+    # A = beta_i (k_i . k_j) D_ij on the strict lower triangle (dA is zero elsewhere)
+    dAD = dA * D
+    db = db + (dAD * kk).sum(-1)
+    dkk = dAD * bc.unsqueeze(-1)
+    dk = dk + (dkk + dkk.transpose(-1, -2)) @ kc
+    dD = dD + dA * bc.unsqueeze(-1) * kk
+    # D_ij = exp(G_i - G_j) where valid (0 elsewhere, so dD * D is already masked)
+    dGd = dD * D
+    dG = dGd.sum(-1) - dGd.sum(-2)
+    # eG_f = exp(G) * first
+    dG = dG + (deG_f if first is None else deG_f * first) * eG_f
+    # Kd_t = (k * kd_w)^T, kd_w = exp(G_last - G) * last
+    dKd = dKd_t.transpose(-1, -2)
+    dk = dk + dKd * kd_w.unsqueeze(-1)
+    dterm = (dKd * kc).sum(-1) * kd_w
+    dG_last = dterm.sum(-1)
+    dG = dG - dterm
+    # carry = exp(G_last) * c
+    dG_last = dG_last + (dcarry * L["carry"]).flatten(-3)
+    dG = torch.cat([dG[..., :-1], (dG[..., -1] + dG_last).unsqueeze(-1)], dim=-1)
+    dg = dG.flip(-1).cumsum(-1).flip(-1)  # G = cumsum(g)
+    return dq, dk, dv, dg, db
+
+
+class _LeanChunk(torch.autograd.Function):
+    """The chunked recurrence with a memory-lean, hand-written backward: saves only its inputs, the state entering
+    every chunk ([N, B, H, K, V]) and the UT inverses ([N, B, H, C, C]); the backward recomputes the rest of the
+    chunk-local part one group of chunks at a time.
+
+    Backward of chunk n (S_n known, dS_{n+1} the gradient of the state leaving it, dO_n of its output), from
+    V'_n = U_n - W_n S_n, O_n = Qg_n S_n + P_n V'_n, S_{n+1} = c_n S_n + Kd_n V'_n:
+        dV'_n = P_n^T dO_n + Kd_n^T dS_{n+1};   dS_n = Qg_n^T dO_n + c_n dS_{n+1} - W_n^T dV'_n
+    (last chunk to first), then :func:`_local_backward` for the group's chunk-local part.
+    """
+
+    @staticmethod
+    def forward(ctx, group, qc, kc, vc, gc, bc, S0, *masks):
+        o, states, S, inv = _chunk_groups(qc, kc, vc, gc, bc, S0, masks, group, keep_inv=True)
+        ctx.group = group
+        ctx.save_for_backward(qc, kc, vc, gc, bc, states, inv, *masks)
+        return o, S
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, dO, dS):
+        qc, kc, vc, gc, bc, states, inv, *masks = ctx.saved_tensors
+        N, group = qc.shape[0], ctx.group
+        if dO is None:
+            dO = states.new_zeros(*states.shape[:3], qc.shape[-2], vc.shape[-1])
+        dS = torch.zeros_like(states[0]) if dS is None else dS
+        grads = [[] for _ in range(5)]
+        for a in reversed(range(0, N, group)):
+            sl = slice(a, min(a + group, N))
+            ms = tuple(m[sl] for m in masks)
+            L = _chunk_local(qc[sl], kc[sl], vc[sl], gc[sl], bc[sl], ms, inv=inv[sl])
+            St, dOg = states[sl], dO[sl]
+            P, Qg, W, Kd_t, carry = L["P"], L["Qg"], L["W"], L["Kd_t"], L["carry"]
+            n_g = St.shape[0]
+            dS_next, dvs = [None] * n_g, [None] * n_g
+            for n in reversed(range(n_g)):
+                dS_next[n] = dS
+                dvs[n] = P[n].transpose(-1, -2) @ dOg[n] + Kd_t[n].transpose(-1, -2) @ dS
+                dS = Qg[n].transpose(-1, -2) @ dOg[n] + carry[n] * dS - W[n].transpose(-1, -2) @ dvs[n]
+            dSn, dV = torch.stack(dS_next), torch.stack(dvs)
+            Vn = L["U"] - W @ St  # V' of every chunk of the group
+            dcarry = (dSn * St).sum((-1, -2), keepdim=True)
+            g5 = _local_backward(L, qc[sl], kc[sl], vc[sl], bc[sl], ms, dU=dV, dW=-(dV @ St.transpose(-1, -2)),
+                                 dP=dOg @ Vn.transpose(-1, -2), dQg=dOg @ St.transpose(-1, -2),
+                                 dKd_t=dSn @ Vn.transpose(-1, -2), dcarry=dcarry)
+            for i, x in enumerate(g5):
+                grads[i].append(x)
+            del L
+        out = [torch.cat(gl[::-1]) if want else None for gl, want in zip(grads, ctx.needs_input_grad[1:6])]
+        return (None, *out, dS if ctx.needs_input_grad[6] else None, *([None] * len(masks)))
 
 
 def fused_recurrent_gated_delta_rule(q: Tensor, k: Tensor, v: Tensor, g: Tensor | None, beta: Tensor,
