@@ -133,6 +133,13 @@ def print_table(rows: list[dict]) -> None:
         print(" ".join(f"{v:>10}" for v in vals), flush=True)
 
 
+def write_json(path: str, rows: list[dict]) -> None:
+    meta = {"torch": torch.__version__, "threads": torch.get_num_threads(), "machine": platform.machine(),
+            "processor": platform.processor(), "note": "2 CPU cores shared with other jobs: timings are pessimistic"}
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
@@ -172,12 +179,9 @@ def main(argv=None) -> int:
                 ov = CASES[name] + ([f"rollout.num_envs={args.envs}"] if args.envs else [])
                 rows.append(run_case(name, ov, stage, args.updates, args.warmup, args.fake_env, bf16, args.backbone))
                 print_table(rows[-1:])
+                write_json(args.json, rows)   # after every case: a long sweep that is stopped keeps its rows
     print()
     print_table(rows)
-    meta = {"torch": torch.__version__, "threads": torch.get_num_threads(), "machine": platform.machine(),
-            "processor": platform.processor(), "note": "2 CPU cores shared with other jobs: timings are pessimistic"}
-    Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.json).write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
     print(f"wrote {args.json}")
     return 0
 
