@@ -20,16 +20,16 @@ def parse(argv):
     return p.parse_args(argv)
 
 
-def test_build_config_applies_backbone_stage_out_and_extras(tmp_path):
+def test_build_config_applies_backbone_stage_out_and_overrides(tmp_path):
     args = parse(["--preset", "tiny", "--backbone", "transformer", "--stage", "ppo", "--out", str(tmp_path),
-                  "model.d_model=24", "train.inflection_weight=2.5"])
+                  "model.d_model=24", "dagger.inflection_weight=2.5"])
     cfg = cli.build_config(args)
     assert cfg.model.backbone == "transformer" and cfg.model.d_model == 24
     assert cfg.stages == ["ppo"] and cfg.out_dir == str(tmp_path)
-    assert args.extras.inflection_weight == 2.5
+    assert cfg.dagger.inflection_weight == 2.5
 
 
-@pytest.mark.parametrize("bad, match", [(["model.bogus=1"], "model.bogus"), (["train.bogus=1"], "train.bogus"),
+@pytest.mark.parametrize("bad, match", [(["model.bogus=1"], "model.bogus"), (["dagger.bogus=1"], "dagger.bogus"),
                                         (["model.d_model=big"], "model.d_model")])
 def test_bad_overrides_name_the_key(bad, match):
     with pytest.raises(ConfigError, match=match):

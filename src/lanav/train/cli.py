@@ -28,21 +28,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="episodes of the final validation (default: eval.episodes)")
 
 
-def split_extras(overrides: list[str]):
-    """``train.<key>=value`` overrides -> a checked ``TrainExtras``; the rest go to lanav.config."""
-    from lanav.config import apply_overrides_to_dict, from_dict
-    from lanav.train.trainer import TrainExtras
-
-    mine = [o[len("train."):] for o in overrides if o.startswith("train.")]
-    rest = [o for o in overrides if not o.startswith("train.")]
-    return from_dict(TrainExtras, apply_overrides_to_dict({}, mine), "train"), rest
-
-
 def build_config(args: argparse.Namespace):
     from lanav.config import load_config
 
     overrides = list(args.overrides)
-    args.extras, overrides = split_extras(overrides)
     if args.backbone:
         overrides.append(f"model.backbone={args.backbone}")
     if args.stage and args.stage != "both":
@@ -70,7 +59,7 @@ def main(args: argparse.Namespace) -> int:
 
     cfg = build_config(args)
     t0, c0 = time.perf_counter(), time.process_time()
-    trainer = Trainer(cfg, extras=args.extras)
+    trainer = Trainer(cfg)
     try:
         trainer.run(resume=args.resume)
         train_s, train_cpu = time.perf_counter() - t0, time.process_time() - c0

@@ -84,15 +84,6 @@ def default_make_env(cfg, num_envs: int, seed: int):
 
 
 @dataclass
-class TrainExtras:
-    """Trainer options that ``lanav.config.Config`` has no field for (set as ``train.<key>=value`` on
-    the ``lanav train`` command line; stored in checkpoints' ``extra``)."""
-
-    inflection_weight: float = 1.0     # DAgger: weight of steps where the expert's action changes (Habitat-Web: 3.48)
-    dagger_entropy_coef: float = 0.0   # DAgger: entropy bonus
-
-
-@dataclass
 class Counters:
     stage: int = 0             # index into cfg.stages
     update: int = 0            # updates done in the current stage
@@ -115,7 +106,6 @@ class Trainer:
     ctx: DistContext | None = None
     stream: Any = None
     stop_after_updates: int | None = None     # tests: stop (as if killed) after this many updates
-    extras: TrainExtras = field(default_factory=TrainExtras)
     timings: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -252,8 +242,8 @@ class Trainer:
             self.collector.collect(self.buffer, self.stats, need_expert=True, beta=beta, rng=self.beta_rng)
             t1 = time.perf_counter()
             out = dagger_update(self.policy, opt, self.buffer, cfg.dagger, cfg.optim.max_grad_norm, **common,
-                                entropy_coef=self.extras.dagger_entropy_coef,
-                                inflection_coef=self.extras.inflection_weight)
+                                entropy_coef=cfg.dagger.entropy_coef,
+                                inflection_coef=cfg.dagger.inflection_weight)
             out["beta"] = beta
         else:
             self.collector.collect(self.buffer, self.stats, need_expert=False)
@@ -325,8 +315,7 @@ class Trainer:
             ckpt.save_checkpoint(self.ckpt_root, model=self.policy, optimizers={"main": opt},
                                  counters=c.as_dict(), config=cfg, pointers=tuple(pointers),
                                  keep_last=cfg.checkpoint.keep_last,
-                                 extra={"stage_name": cfg.stages[c.stage], "env_rng": self._env_rng(),
-                                        "train_extras": dict(self.extras.__dict__)})
+                                 extra={"stage_name": cfg.stages[c.stage], "env_rng": self._env_rng()})
         self.ctx.barrier()
 
     def _env_rng(self):
