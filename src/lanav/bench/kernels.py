@@ -5,6 +5,10 @@ and ``naive_chunk_gated_delta_rule`` (plain PyTorch references; skipped with a n
 Each row: best of ``repeats`` wall-clock times (ms) of forward + backward of sum(o * w) + sum(S * w_s), and the ratio
 of that row's time to ours (``x_vs_ours`` > 1 means slower than our chunked kernel). Prints nothing; the CLI
 (``lanav bench backbones``) formats it.
+
+``run_memory_bench``: peak resident memory (``ru_maxrss`` of a fresh subprocess) of one forward + backward of the
+chunked kernel with its memory-lean backward (default) and with autograd's plain graph (``memory_lean=False``),
+minus the same process's peak after only building the inputs (so the number is the kernel's own working set).
 """
 
 from __future__ import annotations
@@ -98,6 +102,58 @@ def run_kernel_bench(B: int = 8, T: int = 512, H: int = 4, K: int = 128, V: int 
         torch.set_num_threads(old_threads)
 
 
+_MEMORY_CHILD = """
+import resource, sys, torch
+from lanav.bench.kernels import _inputs
+from lanav.ops import chunk_gated_delta_rule
+B, T, H, K, V, C, lean, threads, fwd = (int(x) for x in sys.argv[1:10])
+torch.set_num_threads(threads)
+for a_ in (True, False):  # warm-up at a toy size: library and allocator set-up is not the kernel's memory
+    w = [a.requires_grad_(True) for a in _inputs(1, 70, 2, 8, 8, torch.device("cpu"), torch.float32)]
+    wo, ws = chunk_gated_delta_rule(*w[:5], initial_state=w[5], output_final_state=True, memory_lean=a_)
+    (wo.sum() + ws.sum()).backward()
+leaves = [a.requires_grad_(True) for a in _inputs(B, T, H, K, V, torch.device("cpu"), torch.float32)]
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+o, s = chunk_gated_delta_rule(*leaves[:5], initial_state=leaves[5], output_final_state=True, chunk_size=C,
+                              memory_lean=bool(lean))
+if not fwd:
+    (o.sum() + s.sum()).backward()
+print(base, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+"""
+
+
+def run_memory_bench(B: int = 32, T: int = 500, H: int = 16, K: int = 128, V: int = 128, chunk_size: int = 64,
+                     threads: int = 1, progress: Callable[[str], None] | None = None) -> list[dict]:
+    """Peak memory of forward + backward (and forward alone, with autograd on) of the chunked kernel, memory-lean
+    and plain, each in its own subprocess (CPU, float32). Returns one dict per run: {"form", "pass", "B", "T", "H",
+    "K", "V", "inputs_mb", "peak_mb" (peak RSS minus the RSS after building the inputs)}."""
+    import subprocess
+    import sys
+
+    rows = []
+    for lean in (1, 0):
+        for fwd in (1, 0):
+            args = [str(x) for x in (B, T, H, K, V, chunk_size, lean, threads, fwd)]
+            out = subprocess.run([sys.executable, "-c", _MEMORY_CHILD, *args], capture_output=True, text=True,
+                                 check=True).stdout.split()
+            base, peak = int(out[-2]) / 1024, int(out[-1]) / 1024  # ru_maxrss is in KiB on Linux
+            rows.append({"form": "lanav chunk " + ("memory-lean" if lean else "plain graph"),
+                         "pass": "forward" if fwd else "forward+backward", "B": B, "T": T, "H": H, "K": K, "V": V,
+                         "inputs_mb": round(4 * B * T * H * (2 * K + V + 2) / 2**20 + 4 * B * H * K * V / 2**20, 1),
+                         "peak_mb": round(peak - base, 1)})
+            if progress is not None:
+                progress(f"[{len(rows)}/4] {rows[-1]['form']} {rows[-1]['pass']}: {rows[-1]['peak_mb']:.0f} MiB")
+    return rows
+
+
+def format_memory_rows(rows: list[dict]) -> str:
+    """A plain-text table of ``run_memory_bench`` rows."""
+    lines = [f"{'form':<26}{'pass':<18}{'inputs MiB':>11}{'peak MiB':>10}"]
+    for r in rows:
+        lines.append(f"{r['form']:<26}{r['pass']:<18}{r['inputs_mb']:>11.0f}{r['peak_mb']:>10.0f}")
+    return "\n".join(lines)
+
+
 def format_rows(rows: list[dict]) -> str:
     """A plain-text table of ``run_kernel_bench`` rows."""
     lines = [f"{'form':<22}{'ms (fwd+bwd)':>14}{'x vs ours':>11}"]
@@ -110,19 +166,33 @@ def format_rows(rows: list[dict]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m lanav.bench.kernels [--T 512 ...] [--json out.json]``: print the table, optionally write JSON."""
+    """``python -m lanav.bench.kernels [--T 512 ...] [--memory] [--json out.json]``: print the table, optionally
+    write JSON. ``--memory`` measures peak memory instead of time (defaults there: B=32, T=500, H=16)."""
     import argparse
     import json
     import sys
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    for name, default in (("B", 8), ("T", 512), ("H", 4), ("K", 128), ("V", 128), ("repeats", 3), ("chunk-size", 64)):
-        ap.add_argument(f"--{name}", type=int, default=default)
+    for name, default in (("B", None), ("T", None), ("H", None), ("K", 128), ("V", 128), ("repeats", 3),
+                          ("chunk-size", 64)):
+        ap.add_argument(f"--{name}", type=int, default=default,
+                        help="B, T, H default to 8, 512, 4 (time) or 32, 500, 16 (--memory)" if default is None else None)
     ap.add_argument("--threads", type=int, default=1, help="torch intra-op threads (default 1: single core)")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--json", default=None, help="write the rows to this JSON file")
+    ap.add_argument("--memory", action="store_true",
+                    help="peak memory (subprocess ru_maxrss) of fwd+bwd, memory-lean vs plain graph, instead of time")
     a = ap.parse_args(argv)
-    rows = run_kernel_bench(B=a.B, T=a.T, H=a.H, K=a.K, V=a.V, repeats=a.repeats, device=a.device,
+    if a.memory:
+        size = {n: (getattr(a, n) or m) for n, m in (("B", 32), ("T", 500), ("H", 16))}
+        rows = run_memory_bench(**size, K=a.K, V=a.V, chunk_size=a.chunk_size, threads=a.threads,
+                                progress=lambda line: print(line, file=sys.stderr, flush=True))
+        print(format_memory_rows(rows))
+        if a.json:
+            with open(a.json, "w") as f:
+                json.dump(rows, f, indent=2)
+        return 0
+    rows = run_kernel_bench(B=a.B or 8, T=a.T or 512, H=a.H or 4, K=a.K, V=a.V, repeats=a.repeats, device=a.device,
                             chunk_size=a.chunk_size, threads=a.threads,
                             progress=lambda line: print(line, file=sys.stderr, flush=True))
     print(format_rows(rows))

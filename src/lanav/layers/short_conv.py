@@ -111,9 +111,14 @@ class QKVInput(nn.Module):
     def step(self, z: Tensor, state: dict[str, Tensor], episode_start: Tensor | None
              ) -> tuple[tuple[Tensor, Tensor, Tensor], dict[str, Tensor]]:
         """z [B, D] -> ((q, k, v) each [B, dim], new conv state)."""
-        qkv = (self.q_proj(z), self.k_proj(z), self.v_proj(z))
+        return self.conv_step((self.q_proj(z), self.k_proj(z), self.v_proj(z)), state, episode_start)
+
+    def conv_step(self, qkv: tuple[Tensor, Tensor, Tensor], state: dict[str, Tensor], episode_start: Tensor | None
+                  ) -> tuple[tuple[Tensor, Tensor, Tensor], dict[str, Tensor]]:
+        """The conv part of :meth:`step` on projections computed elsewhere (the mixers' fused projection):
+        (q, k, v) each [B, dim] -> (the same, through the convs if any; new conv state)."""
         if not self.use_short_conv:
-            return qkv, {}
+            return tuple(qkv), {}
         outs, new = [], {}
         for x, key, conv in zip(qkv, self.KEYS, self.convs):
             y, new[key] = conv.step(x, state[key], episode_start)

@@ -28,8 +28,9 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from lanav.layers.delta_rule import GDNGates, HeadRMSNorm, l2norm, split_heads, state_dtype
+from lanav.layers.fused_weights import cached, fused_linear
 from lanav.layers.short_conv import QKVInput
-from lanav.ops import chunk_gated_delta_rule, fused_recurrent_gated_delta_rule
+from lanav.ops import chunk_gated_delta_rule, gated_delta_step
 
 WEIGHTINGS = ("learned", "uniform")
 NORMS = ("head", "model")
@@ -131,14 +132,39 @@ class WSLAMixer(nn.Module):
 
     def step(self, x: Tensor, state: dict[str, Tensor], episode_start: Tensor | None
              ) -> tuple[Tensor, dict[str, Tensor]]:
-        """x [B, D], episode_start bool [B] -> (y [B, D], new state)."""
-        qkv, conv_state = self.qkv.step(x, state, episode_start)
-        q, k, v, g, beta = self._features(x, qkv)
-        es = None if episode_start is None else episode_start.unsqueeze(1)
-        o, S = fused_recurrent_gated_delta_rule(q.unsqueeze(1), k.unsqueeze(1), v.unsqueeze(1), g.unsqueeze(1),
-                                                beta.unsqueeze(1), initial_state=state["S"], output_final_state=True,
-                                                episode_start=es)
-        return self._output(x, o[:, 0]), {"S": S, **conv_state}
+        """x [B, D], episode_start bool [B] -> (y [B, D], new state).
+
+        The same equations as :meth:`forward` for one token, in few, large ops (batch-1 acting is per-op overhead
+        bound): one matmul for all six input projections (q, k, v, output gate, a, beta), one SiLU for q and k,
+        one batched matmul expanding q and k, one L2 norm, and the one-token recurrence of ``gated_delta_step``.
+        """
+        H, E, dk, d = self.num_heads, self.expand, self.head_dim, self.d_model
+        HE = H * E
+        lin = (self.qkv.q_proj, self.qkv.k_proj, self.qkv.v_proj, self.g_proj, self.gates.a_proj, self.gates.b_proj)
+        W, b = fused_linear(self, "_step_in", lin)
+        q, k, v, gate, a, bl = F.linear(x, W, b).split([d, d, d, d, HE, HE], dim=-1)
+        conv_state: dict[str, Tensor] = {}
+        if self.qkv.use_short_conv:
+            (q, k, v), conv_state = self.qkv.conv_step((q, k, v), state, episode_start)
+            qk = torch.stack([q, k], dim=1)
+        else:
+            qk = F.silu(torch.stack([q, k], dim=1))  # [B, 2, d]
+        qk = qk.view(-1, 2 * H, dk)
+        if E > 1:
+            W_exp = cached(self, "_step_exp", (self.W_exp_q, self.W_exp_k),
+                           lambda: torch.cat([self.W_exp_q, self.W_exp_k]).flatten(1, 2))  # [2H, E dk, dk]
+            qk = (W_exp.to(qk.dtype) @ qk.transpose(0, 1).transpose(1, 2)).permute(2, 0, 1)  # [B, 2H, E dk]
+        qk = l2norm(qk.reshape(-1, 2, HE, dk))
+        wd = state_dtype(x.dtype)
+        gt = self.gates
+        g = -torch.exp(gt.A_log.to(wd)) * F.softplus(a.to(wd) + gt.dt_bias.to(wd))
+        beta = torch.sigmoid(bl.to(wd))
+        vv = v.view(-1, H, 1, dk).expand(-1, H, E, dk).reshape(-1, HE, dk)
+        o, S = gated_delta_step(qk[:, 0], qk[:, 1], vv, g, beta, state["S"], episode_start=episode_start)
+        o = o.to(x.dtype)  # as the chunked kernel's output in forward
+        u = self.readout_weights().to(o.dtype) @ o.view(-1, H, E, dk)  # [B, H, dv]: sum_e w_e o^(h,e)
+        u = self.o_norm(u).flatten(-2) if self.norm == "head" else self.o_norm(u.flatten(-2))
+        return F.linear(u * F.silu(gate), self.o_proj.weight), {"S": S, **conv_state}
 
     def flops_per_step(self) -> int:
         """One acting step, one row (matmul 2*m*n*k; elementwise vector ops not counted): q/k/v projections

@@ -362,3 +362,42 @@ def _recurrent_torch(q, k, v, g, beta, scale, initial_state, episode_start):
         outs.append(torch.einsum("bhkv,bhk->bhv", S, q[:, t].to(dt) * scale))
     o = torch.stack(outs, dim=1)
     return o.to(out_dtype), S
+
+
+def gated_delta_step(q: Tensor, k: Tensor, v: Tensor, g: Tensor | None, beta: Tensor, state: Tensor,
+                     scale: float | None = None, episode_start: Tensor | None = None) -> tuple[Tensor, Tensor]:
+    """One token of the (gated) delta rule in a few batched ops (the acting step; PyTorch on every device).
+
+    q, k [B, H, K]; v [B, H, V]; g (log decay, None = none), beta [B, H]; state [B, H, K, V] (its dtype is the
+    work dtype); episode_start bool [B] or None. Returns (o [B, H, V] in the state dtype, new state).
+    With gamma = exp(g) (0 on a start): S^T k and S^T q come from one matmul over the old state, then
+        u = beta (v - gamma S^T k);  S' = gamma S + k u^T;  o = S'^T q = gamma S^T q + (k . q) u
+    so the state is read twice (matmul, update) and written once.
+    """
+    B, H, K = q.shape
+    V = v.shape[-1]
+    if tuple(k.shape) != (B, H, K) or tuple(v.shape[:2]) != (B, H) or tuple(state.shape) != (B, H, K, V):
+        raise ValueError(f"gated_delta_step: q, k [B, H, K], v [B, H, V], state [B, H, K, V] expected, got "
+                         f"{tuple(q.shape)}, {tuple(k.shape)}, {tuple(v.shape)}, {tuple(state.shape)}")
+    dt = state.dtype
+    scale = K ** -0.5 if scale is None else float(scale)
+    kt, qt = k.to(dt), q.to(dt) * scale
+    gamma = None if g is None else torch.exp(g.to(dt))  # [B, H]
+    if episode_start is not None:
+        keep = (~episode_start).to(dt)[:, None]
+        gamma = keep.expand(B, H) if gamma is None else gamma * keep
+    # [k q]^T S, not S^T [k q]: the row-major state is then read along its rows (several times faster on CPU)
+    r = torch.stack([kt, qt], dim=-2) @ state  # [B, H, 2, V]: (S^T k)^T, (S^T q)^T
+    if gamma is not None:
+        r = r * gamma[..., None, None]
+    pred, read = r.unbind(-2)
+    u = beta.to(dt)[..., None] * (v.to(dt) - pred)  # [B, H, V]
+    kcol, urow = kt.unsqueeze(-1), u.unsqueeze(-2)
+    if gamma is None:
+        S = torch.addcmul(state, kcol, urow)  # S + k u^T in one pass
+    else:
+        S = state * gamma[..., None, None]
+        # in place on our own fresh tensor when no graph is recorded (saves one write of the state)
+        S = torch.addcmul(S, kcol, urow) if torch.is_grad_enabled() else S.addcmul_(kcol, urow)
+    o = read + (kt * qt).sum(-1, keepdim=True) * u
+    return o, S
