@@ -301,3 +301,42 @@ def test_memory_lean_saves_less_than_plain_graph():
 
     lean, plain = saved_bytes(True), saved_bytes(False)
     assert lean < 0.35 * plain, (lean, plain)
+
+
+@pytest.mark.parametrize("gated", [True, False])
+@pytest.mark.parametrize("with_starts", [True, False])
+def test_one_token_steps_equal_the_recurrence_fp64(gated, with_starts):
+    """ops.gated_delta_step / ops.linear_attn_step token by token == the token recurrences, gradients included."""
+    q, k, v, g, beta, h0, es = make(B=3, T=9, H=2, K=5, V=4, seed=17, p_start=0.25, gated=gated)
+    es = es if with_starts else None
+    leaves = [None if x is None else x.clone().requires_grad_(True) for x in (q, k, v, g, beta, h0)]
+    used = [x for x in leaves if x is not None]
+    o_ref, s_ref = ops.fused_recurrent_gated_delta_rule(*leaves[:5], initial_state=leaves[5], output_final_state=True,
+                                                        episode_start=es)
+    S, outs = leaves[5], []
+    for t in range(9):
+        o_t, S = ops.gated_delta_step(leaves[0][:, t], leaves[1][:, t], leaves[2][:, t],
+                                      None if g is None else leaves[3][:, t], leaves[4][:, t], S,
+                                      episode_start=None if es is None else es[:, t])
+        outs.append(o_t)
+    o = torch.stack(outs, 1)
+    assert rel(o, o_ref) < 1e-12 and rel(S, s_ref) < 1e-12
+    w = torch.randn_like(o)
+    ga = torch.autograd.grad((o * w).sum() + S.sum(), used)
+    gb = torch.autograd.grad((o_ref * w).sum() + s_ref.sum(), used)
+    for a, b in zip(ga, gb):
+        assert rel(a, b) < 1e-12
+    qp, kp = F.elu(q) + 1, F.elu(k) + 1
+    for normalize in (True, False):
+        W = 4 + normalize
+        s0 = torch.rand(3, 2, 5, W, dtype=torch.float64)
+        o_ref, s_ref = ops.fused_recurrent_linear_attn(qp, kp, v, initial_state=s0, output_final_state=True,
+                                                       episode_start=es, normalize=normalize)
+        S, outs = s0, []
+        for t in range(9):
+            o_t, S = ops.linear_attn_step(qp[:, t], kp[:, t], v[:, t], S, normalize=normalize,
+                                          episode_start=None if es is None else es[:, t])
+            outs.append(o_t)
+        assert rel(torch.stack(outs, 1), o_ref) < 1e-12 and rel(S, s_ref) < 1e-12
+    with pytest.raises(ValueError, match="state"):
+        ops.gated_delta_step(q[:, 0], k[:, 0], v[:, 0], None, beta[:, 0], h0[:1])

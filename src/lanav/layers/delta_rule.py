@@ -24,8 +24,9 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from lanav.layers.fused_weights import fused_linear
 from lanav.layers.short_conv import QKVInput
-from lanav.ops import chunk_gated_delta_rule, fused_recurrent_gated_delta_rule
+from lanav.ops import chunk_gated_delta_rule, gated_delta_step
 
 
 def l2norm(x: Tensor, eps: float = 1e-6) -> Tensor:
@@ -52,9 +53,9 @@ class HeadRMSNorm(nn.Module):
         self.weight = nn.Parameter(torch.ones(dim))
 
     def forward(self, x: Tensor) -> Tensor:
+        # one fused op (x * rsqrt(mean(x^2) + eps) * weight): the acting step is per-op-overhead bound
         xf = x.to(state_dtype(x.dtype))
-        y = xf * torch.rsqrt(xf.pow(2).mean(-1, keepdim=True) + self.eps)
-        return (y * self.weight.to(y.dtype)).to(x.dtype)
+        return F.rms_norm(xf, (xf.shape[-1],), self.weight.to(xf.dtype), self.eps).to(x.dtype)
 
 
 class GDNGates(nn.Module):
@@ -151,13 +152,35 @@ class DeltaRuleMixer(nn.Module):
 
     def step(self, x: Tensor, state: dict[str, Tensor], episode_start: Tensor | None
              ) -> tuple[Tensor, dict[str, Tensor]]:
-        """x [B, D], episode_start bool [B] -> (y [B, D], new state); the token recurrence."""
-        qkv, conv_state = self.qkv.step(x, state, episode_start)
-        q, k, v, g, beta = self._features(x, qkv)
-        one = lambda t: None if t is None else t.unsqueeze(1)  # noqa: E731  [B, ...] -> [B, 1, ...]
-        o, S = fused_recurrent_gated_delta_rule(one(q), one(k), one(v), one(g), one(beta), initial_state=state["S"],
-                                                output_final_state=True, episode_start=one(episode_start))
-        return self._output(x, o[:, 0]), {"S": S, **conv_state}
+        """x [B, D], episode_start bool [B] -> (y [B, D], new state); the token recurrence in few ops: one matmul
+        for all input projections (q, k, v, [output gate, a,] beta), one SiLU and one L2 norm for q and k, and
+        ``ops.gated_delta_step``."""
+        H, dk, d = self.num_heads, self.head_dim, self.d_model
+        q_, k_, v_ = self.qkv.q_proj, self.qkv.k_proj, self.qkv.v_proj
+        lin = (q_, k_, v_, self.g_proj, self.gates.a_proj, self.gates.b_proj) if self.gated else (q_, k_, v_, self.b_proj)
+        W, b = fused_linear(self, "_step_in", lin)
+        parts = F.linear(x, W, b).split([d, d, d] + ([d, H, H] if self.gated else [H]), dim=-1)
+        q, k, v = parts[:3]
+        conv_state: dict[str, Tensor] = {}
+        if self.qkv.use_short_conv:
+            (q, k, v), conv_state = self.qkv.conv_step((q, k, v), state, episode_start)
+            qk = torch.stack([q, k], dim=1)
+        else:
+            qk = F.silu(torch.stack([q, k], dim=1))  # [B, 2, d]
+        qk = l2norm(qk.view(-1, 2, H, dk))
+        wd = state_dtype(x.dtype)
+        if self.gated:
+            gate, a, bl = parts[3:]
+            g = -torch.exp(self.gates.A_log.to(wd)) * F.softplus(a.to(wd) + self.gates.dt_bias.to(wd))
+        else:
+            gate, g, bl = None, None, parts[3]
+        beta = torch.sigmoid(bl.to(wd))
+        o, S = gated_delta_step(qk[:, 0], qk[:, 1], v.view(-1, H, dk), g, beta, state["S"],
+                                episode_start=episode_start)
+        o = self.o_norm(o.to(x.dtype))
+        if self.gated:
+            o = o * F.silu(gate.view(-1, H, dk))
+        return F.linear(o.reshape(-1, d), self.o_proj.weight), {"S": S, **conv_state}
 
     def flops_per_step(self) -> int:
         """FLOPs of one acting step for one row (matmul 2*m*n*k; elementwise vector ops not counted):

@@ -18,8 +18,9 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from lanav.layers.delta_rule import split_heads, state_dtype
+from lanav.layers.fused_weights import fused_linear
 from lanav.layers.short_conv import QKVInput
-from lanav.ops import chunk_linear_attn, fused_recurrent_linear_attn
+from lanav.ops import chunk_linear_attn, linear_attn_step
 
 
 def elu_plus_one(x: Tensor) -> Tensor:
@@ -63,13 +64,15 @@ class LinearAttentionMixer(nn.Module):
 
     def step(self, x: Tensor, state: dict[str, Tensor], episode_start: Tensor | None
              ) -> tuple[Tensor, dict[str, Tensor]]:
-        """x [B, D], episode_start bool [B] -> (y [B, D], new state)."""
-        qkv, conv_state = self.qkv.step(x, state, episode_start)
-        q, k, v = self._features(qkv)
-        es = None if episode_start is None else episode_start.unsqueeze(1)
-        o, S = fused_recurrent_linear_attn(q.unsqueeze(1), k.unsqueeze(1), v.unsqueeze(1), initial_state=state["S"],
-                                           output_final_state=True, episode_start=es)
-        return self.o_proj(o[:, 0].reshape(-1, self.d_model)), {"S": S, **conv_state}
+        """x [B, D], episode_start bool [B] -> (y [B, D], new state); one matmul for the q/k/v projections, one
+        feature map for q and k, and ``ops.linear_attn_step``."""
+        H, dk, d = self.num_heads, self.head_dim, self.d_model
+        W, _ = fused_linear(self, "_step_in", (self.qkv.q_proj, self.qkv.k_proj, self.qkv.v_proj))
+        q, k, v = F.linear(x, W).split([d, d, d], dim=-1)
+        (q, k, v), conv_state = self.qkv.conv_step((q, k, v), state, episode_start)
+        qk = elu_plus_one(torch.stack([q, k], dim=1)).view(-1, 2, H, dk)
+        o, S = linear_attn_step(qk[:, 0], qk[:, 1], v.view(-1, H, dk), state["S"], episode_start=episode_start)
+        return F.linear(o.to(x.dtype).reshape(-1, d), self.o_proj.weight), {"S": S, **conv_state}
 
     def flops_per_step(self) -> int:
         """One acting step, one row (matmul 2*m*n*k; elementwise vector ops not counted): q/k/v projections

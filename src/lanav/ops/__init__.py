@@ -5,10 +5,11 @@ Layout [B, T, H, D] for q, k, v; [B, T, H] for g, beta; states [B, H, K, V]; ``e
 
 from lanav.ops.backend import last_backend, last_op, set_force_torch
 from lanav.ops.gated_delta_rule import chunk_gated_delta_rule, fused_recurrent_gated_delta_rule, gated_delta_step
-from lanav.ops.linear_attn import chunk_linear_attn, fused_recurrent_linear_attn
+from lanav.ops.linear_attn import chunk_linear_attn, fused_recurrent_linear_attn, linear_attn_step
 from lanav.ops import naive
 
 __all__ = [
-    "chunk_gated_delta_rule", "fused_recurrent_gated_delta_rule", "gated_delta_step", "chunk_linear_attn", "fused_recurrent_linear_attn",
+    "chunk_gated_delta_rule", "fused_recurrent_gated_delta_rule", "gated_delta_step", "chunk_linear_attn",
+    "fused_recurrent_linear_attn", "linear_attn_step",
     "naive", "last_backend", "last_op", "set_force_torch",
 ]

@@ -206,18 +206,32 @@ def _scan(L: dict[str, Tensor], S: Tensor) -> tuple[Tensor, Tensor, Tensor]:
 
 def _chunk_groups(qc, kc, vc, gc, bc, S, masks, group, keep_inv=False):
     """The chunked recurrence over all N chunks, ``group`` chunks' local parts at a time. Returns o [N, B, H, C, V],
-    the entering states [N, B, H, K, V], the final state [B, H, K, V] and (``keep_inv``) the UT inverses."""
-    N = qc.shape[0]
+    the entering states [N, B, H, K, V], the final state [B, H, K, V] and (``keep_inv``) the UT inverses.
+    Under autograd the groups' results are concatenated; without it (the lean Function's forward) they are
+    written into preallocated outputs, so no second copy of o and the states exists at the peak."""
+    N, C, V, K = qc.shape[0], qc.shape[-2], vc.shape[-1], kc.shape[-1]
+    fill = not torch.is_grad_enabled()
+    if fill:
+        o_all = qc.new_empty(*qc.shape[:-1], V)
+        st_all = qc.new_empty(N, *S.shape)
+        inv_all = qc.new_empty(*qc.shape[:-1], C) if keep_inv else None
     outs, states, invs = [], [], []
     for a in range(0, N, group):
         sl = slice(a, min(a + group, N))
         L = _chunk_local(qc[sl], kc[sl], vc[sl], gc[sl], bc[sl], tuple(m[sl] for m in masks))
         o, St, S = _scan(L, S)
-        outs.append(o)
-        states.append(St)
-        if keep_inv:
-            invs.append(L["inv"])
-        del L
+        if fill:
+            o_all[sl], st_all[sl] = o, St
+            if keep_inv:
+                inv_all[sl] = L["inv"]
+        else:
+            outs.append(o)
+            states.append(St)
+            if keep_inv:
+                invs.append(L["inv"])
+        del L, o, St
+    if fill:
+        return o_all, st_all, S, inv_all
     return torch.cat(outs), torch.cat(states), S, (torch.cat(invs) if keep_inv else None)
 
 
@@ -295,7 +309,8 @@ class _LeanChunk(torch.autograd.Function):
         if dO is None:
             dO = states.new_zeros(*states.shape[:3], qc.shape[-2], vc.shape[-1])
         dS = torch.zeros_like(states[0]) if dS is None else dS
-        grads = [[] for _ in range(5)]
+        want = ctx.needs_input_grad[1:6]
+        grads = [torch.empty_like(x) if w else None for x, w in zip((qc, kc, vc, gc, bc), want)]
         for a in reversed(range(0, N, group)):
             sl = slice(a, min(a + group, N))
             ms = tuple(m[sl] for m in masks)
@@ -314,11 +329,11 @@ class _LeanChunk(torch.autograd.Function):
             g5 = _local_backward(L, qc[sl], kc[sl], vc[sl], bc[sl], ms, dU=dV, dW=-(dV @ St.transpose(-1, -2)),
                                  dP=dOg @ Vn.transpose(-1, -2), dQg=dOg @ St.transpose(-1, -2),
                                  dKd_t=dSn @ Vn.transpose(-1, -2), dcarry=dcarry)
-            for i, x in enumerate(g5):
-                grads[i].append(x)
-            del L
-        out = [torch.cat(gl[::-1]) if want else None for gl, want in zip(grads, ctx.needs_input_grad[1:6])]
-        return (None, *out, dS if ctx.needs_input_grad[6] else None, *([None] * len(masks)))
+            for out, x in zip(grads, g5):
+                if out is not None:
+                    out[sl] = x
+            del L, g5
+        return (None, *grads, dS if ctx.needs_input_grad[6] else None, *([None] * len(masks)))
 
 
 def fused_recurrent_gated_delta_rule(q: Tensor, k: Tensor, v: Tensor, g: Tensor | None, beta: Tensor,
