@@ -26,6 +26,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
+from torch.utils.checkpoint import checkpoint
 
 from lanav.layers.delta_rule import GDNGates, HeadRMSNorm, l2norm, split_heads, state_dtype
 from lanav.layers.fused_weights import cached, fused_linear
@@ -97,6 +98,19 @@ class WSLAMixer(nn.Module):
         """-> q, k [..., H*E, dk] (expanded, L2-normalised), v [..., H*E, dv] (shared), g, beta [..., H*E]."""
         H, E, dk = self.num_heads, self.expand, self.head_dim
         q, k, v = (split_heads(x, H) for x in qkv)
+        if torch.is_grad_enabled() and E > 1 and q.dim() == 4:
+            # training form: recompute the E-times wider q, k path in the backward instead of keeping its
+            # [B, T, H, E, dk] intermediates (the same ops, so the same numbers)
+            q, k = checkpoint(self._expand_qk, q, k, use_reentrant=False)
+        else:
+            q, k = self._expand_qk(q, k)
+        v = v.unsqueeze(-2).expand(*v.shape[:-1], E, v.shape[-1]).flatten(-3, -2)
+        g, beta = self.gates(z)
+        return q, k, v, g, beta
+
+    def _expand_qk(self, q: Tensor, k: Tensor) -> tuple[Tensor, Tensor]:
+        """q, k [..., H, dk] (projections) -> [..., H*E, dk]: feature map, expansion, L2 norm."""
+        E = self.expand
         if not self.qkv.use_short_conv:
             q, k = F.silu(q), F.silu(k)
         if E > 1:
@@ -104,17 +118,14 @@ class WSLAMixer(nn.Module):
             k = torch.einsum("...hk,hejk->...hej", k, self.W_exp_k.to(k.dtype))
         else:
             q, k = q.unsqueeze(-2), k.unsqueeze(-2)
-        q = l2norm(q).flatten(-3, -2)
-        k = l2norm(k).flatten(-3, -2)
-        v = v.unsqueeze(-2).expand(*v.shape[:-1], E, v.shape[-1]).flatten(-3, -2)
-        g, beta = self.gates(z)
-        return q, k, v, g, beta
+        return l2norm(q).flatten(-3, -2), l2norm(k).flatten(-3, -2)
 
     def _output(self, z: Tensor, o: Tensor) -> Tensor:
         """o [..., H*E, dv] -> y [..., D]."""
         H, E = self.num_heads, self.expand
         o = o.unflatten(-2, (H, E))
-        u = torch.einsum("...hev,e->...hv", o, self.readout_weights().to(o.dtype))
+        # a broadcast product and a sum: autograd keeps o itself, not a permuted copy (as einsum did)
+        u = (o * self.readout_weights().to(o.dtype).unsqueeze(-1)).sum(-2)
         if self.norm == "head":
             u = self.o_norm(u).flatten(-2)
         else:
