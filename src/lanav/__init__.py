@@ -9,7 +9,7 @@ Layout (one idea per file):
     lanav.policy     the LANav policy (eq. 3-6): fusion, backbone, action and critic heads
     lanav.train      DAgger, PPO, rollouts, checkpoints, distributed
     lanav.eval       evaluation and the paper's analyses
-    lanav.deploy     robot runtime
+    lanav.bench      benchmarks behind `lanav bench`
 """
 
 __version__ = "0.1.0"
