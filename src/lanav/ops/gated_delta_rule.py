@@ -190,9 +190,9 @@ def _chunk_local(qc, kc, vc, gc, bc, masks, inv=None) -> dict[str, Tensor]:
                 inv=inv, UW=UW)
 
 
-def _scan(L: dict[str, Tensor], S: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+def _scan(L: dict[str, Tensor], S: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
     """The sequential part over the G chunks of ``L`` (from :func:`_chunk_local`), entering state S [B, H, K, V].
-    Returns o [G, B, H, C, V], the entering states [G, B, H, K, V] and the leaving state."""
+    Returns o [G, B, H, C, V], the entering states [G, B, H, K, V], the leaving state and V' [G, B, H, C, V]."""
     U, W, Kd_t, carry = L["U"], L["W"], L["Kd_t"], L["carry"]
     entering, v_new = [], []
     for n in range(U.shape[0]):  # two matmuls per chunk
@@ -200,39 +200,43 @@ def _scan(L: dict[str, Tensor], S: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         vn = U[n] - W[n] @ S  # V' [B, H, C, V]
         v_new.append(vn)
         S = carry[n] * S + Kd_t[n] @ vn
-    St = torch.stack(entering)
-    return L["Qg"] @ St + L["P"] @ torch.stack(v_new), St, S  # the outputs of all chunks at once
+    St, Vn = torch.stack(entering), torch.stack(v_new)
+    return L["Qg"] @ St + L["P"] @ Vn, St, S, Vn  # the outputs of all chunks at once
 
 
-def _chunk_groups(qc, kc, vc, gc, bc, S, masks, group, keep_inv=False):
+def _chunk_groups(qc, kc, vc, gc, bc, S, masks, group, keep=False):
     """The chunked recurrence over all N chunks, ``group`` chunks' local parts at a time. Returns o [N, B, H, C, V],
-    the entering states [N, B, H, K, V], the final state [B, H, K, V] and (``keep_inv``) the UT inverses.
+    the entering states [N, B, H, K, V], the final state [B, H, K, V] and (``keep``, without autograd only) the UT
+    inverses [N, B, H, C, C] and V' [N, B, H, C, V] for the lean backward.
     Under autograd the groups' results are concatenated; without it (the lean Function's forward) they are
     written into preallocated outputs, so no second copy of o and the states exists at the peak."""
     N, C, V, K = qc.shape[0], qc.shape[-2], vc.shape[-1], kc.shape[-1]
+    if group >= N:  # one group: its results are the outputs, nothing to assemble
+        L = _chunk_local(qc, kc, vc, gc, bc, masks)
+        o, St, S, Vn = _scan(L, S)
+        return o, St, S, ((L["inv"], Vn) if keep else None)
     fill = not torch.is_grad_enabled()
     if fill:
         o_all = qc.new_empty(*qc.shape[:-1], V)
         st_all = qc.new_empty(N, *S.shape)
-        inv_all = qc.new_empty(*qc.shape[:-1], C) if keep_inv else None
-    outs, states, invs = [], [], []
+        inv_all = qc.new_empty(*qc.shape[:-1], C) if keep else None
+        vn_all = qc.new_empty(*qc.shape[:-1], V) if keep else None
+    outs, states = [], []
     for a in range(0, N, group):
         sl = slice(a, min(a + group, N))
         L = _chunk_local(qc[sl], kc[sl], vc[sl], gc[sl], bc[sl], tuple(m[sl] for m in masks))
-        o, St, S = _scan(L, S)
+        o, St, S, Vn = _scan(L, S)
         if fill:
             o_all[sl], st_all[sl] = o, St
-            if keep_inv:
-                inv_all[sl] = L["inv"]
+            if keep:
+                inv_all[sl], vn_all[sl] = L["inv"], Vn
         else:
             outs.append(o)
             states.append(St)
-            if keep_inv:
-                invs.append(L["inv"])
-        del L, o, St
+        del L, o, St, Vn
     if fill:
-        return o_all, st_all, S, inv_all
-    return torch.cat(outs), torch.cat(states), S, (torch.cat(invs) if keep_inv else None)
+        return o_all, st_all, S, ((inv_all, vn_all) if keep else None)
+    return torch.cat(outs), torch.cat(states), S, None
 
 
 def _local_backward(L: dict[str, Tensor], qc, kc, vc, bc, masks, dU, dW, dP, dQg, dKd_t, dcarry):
@@ -241,18 +245,17 @@ def _local_backward(L: dict[str, Tensor], qc, kc, vc, bc, masks, dU, dW, dP, dQg
     dA = -(X^T dUW) UW^T = -drhs UW^T on the strict lower triangle."""
     V = vc.shape[-1]
     first, last = (masks[1], masks[2]) if masks else (None, None)
-    D, kk, QK, eG_f, kd_w, inv, UW = L["D"], L["kk"], L["QK"], L["eG_f"], L["kd_w"], L["inv"], L["UW"]
+    D, kk, eG_f, kd_w, inv = L["D"], L["kk"], L["eG_f"], L["kd_w"], L["inv"]
     # Qg = qc * eG_f;  P = QK * D
     dq = dQg * eG_f.unsqueeze(-1)
     deG_f = (dQg * qc).sum(-1)
     dQK = dP * D
     dq = dq + dQK @ kc
     dk = dQK.transpose(-1, -2) @ qc
-    dD = dP * QK
     # UW = inv @ rhs, rhs = [beta v | beta eG_f k]
-    drhs = inv.transpose(-1, -2) @ torch.cat([dU, dW], dim=-1)
-    dA = torch.tril(-(drhs @ UW.transpose(-1, -2)), diagonal=-1)
-    drv, drk = drhs.split([V, kc.shape[-1]], dim=-1)
+    inv_t = inv.transpose(-1, -2)
+    drv, drk = inv_t @ dU, inv_t @ dW  # d rhs, by halves (no concatenated copy)
+    dA = torch.tril(-(drv @ L["U"].transpose(-1, -2) + drk @ L["W"].transpose(-1, -2)), diagonal=-1)
     dv = drv * bc.unsqueeze(-1)
     db = (drv * vc).sum(-1)
     dk = dk + drk * (bc * eG_f).unsqueeze(-1)
@@ -261,12 +264,12 @@ def _local_backward(L: dict[str, Tensor], qc, kc, vc, bc, masks, dU, dW, dP, dQg
     deG_f = deG_f + dbe * bc
     # A = beta_i (k_i . k_j) D_ij on the strict lower triangle (dA is zero elsewhere)
     dAD = dA * D
-    db = db + (dAD * kk).sum(-1)
+    X = dAD * kk
+    db = db + X.sum(-1)
     dkk = dAD * bc.unsqueeze(-1)
     dk = dk + (dkk + dkk.transpose(-1, -2)) @ kc
-    dD = dD + dA * bc.unsqueeze(-1) * kk
-    # D_ij = exp(G_i - G_j) where valid (0 elsewhere, so dD * D is already masked)
-    dGd = dD * D
+    # D_ij = exp(G_i - G_j) where valid (0 elsewhere): dL/dD * D from P = QK * D and from A
+    dGd = dP * L["P"] + X * bc.unsqueeze(-1)
     dG = dGd.sum(-1) - dGd.sum(-2)
     # eG_f = exp(G) * first
     dG = dG + (deG_f if first is None else deG_f * first) * eG_f
@@ -296,15 +299,15 @@ class _LeanChunk(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, group, qc, kc, vc, gc, bc, S0, *masks):
-        o, states, S, inv = _chunk_groups(qc, kc, vc, gc, bc, S0, masks, group, keep_inv=True)
+        o, states, S, (inv, vn) = _chunk_groups(qc, kc, vc, gc, bc, S0, masks, group, keep=True)
         ctx.group = group
-        ctx.save_for_backward(qc, kc, vc, gc, bc, states, inv, *masks)
+        ctx.save_for_backward(qc, kc, vc, gc, bc, states, inv, vn, *masks)
         return o, S
 
     @staticmethod
     @torch.autograd.function.once_differentiable
     def backward(ctx, dO, dS):
-        qc, kc, vc, gc, bc, states, inv, *masks = ctx.saved_tensors
+        qc, kc, vc, gc, bc, states, inv, vn, *masks = ctx.saved_tensors
         N, group = qc.shape[0], ctx.group
         if dO is None:
             dO = states.new_zeros(*states.shape[:3], qc.shape[-2], vc.shape[-1])
@@ -324,7 +327,7 @@ class _LeanChunk(torch.autograd.Function):
                 dvs[n] = P[n].transpose(-1, -2) @ dOg[n] + Kd_t[n].transpose(-1, -2) @ dS
                 dS = Qg[n].transpose(-1, -2) @ dOg[n] + carry[n] * dS - W[n].transpose(-1, -2) @ dvs[n]
             dSn, dV = torch.stack(dS_next), torch.stack(dvs)
-            Vn = L["U"] - W @ St  # V' of every chunk of the group
+            Vn = vn[sl]
             dcarry = (dSn * St).sum((-1, -2), keepdim=True)
             g5 = _local_backward(L, qc[sl], kc[sl], vc[sl], bc[sl], ms, dU=dV, dW=-(dV @ St.transpose(-1, -2)),
                                  dP=dOg @ Vn.transpose(-1, -2), dQg=dOg @ St.transpose(-1, -2),
