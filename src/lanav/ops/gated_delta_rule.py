@@ -244,7 +244,7 @@ def _local_backward(L: dict[str, Tensor], qc, kc, vc, bc, masks, dU, dW, dP, dQg
     U, W, P, Qg, Kd_t, carry to those of qc, kc, vc, gc, bc. The UT step uses d(I + A)^-1 = -X dA X, so
     dA = -(X^T dUW) UW^T = -drhs UW^T on the strict lower triangle."""
     V = vc.shape[-1]
-    first, last = (masks[1], masks[2]) if masks else (None, None)
+    first = masks[1] if masks else None  # (last is already inside kd_w)
     D, kk, eG_f, kd_w, inv = L["D"], L["kk"], L["eG_f"], L["kd_w"], L["inv"]
     # Qg = qc * eG_f;  P = QK * D
     dq = dQg * eG_f.unsqueeze(-1)
