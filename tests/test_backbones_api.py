@@ -10,14 +10,6 @@ from lanav.backbones import BACKBONES, Backbone, State, build, resolved_options
 D = 16
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def small(name, **opts):
     torch.manual_seed(0)
     return build(name, d_model=D, n_layers=2, **opts)

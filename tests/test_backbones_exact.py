@@ -20,13 +20,6 @@ from lanav.backbones.state import State
 D, L, B, T = 32, 2, 3, 70
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Tiny tensors: intra-op threads only add overhead (and spin badly on a shared machine)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 SPLITS = (0, 1, 13, 64, T)  # includes a one-token forward call and the chunk boundary at 64
 
 CASES = [

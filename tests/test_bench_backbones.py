@@ -19,14 +19,6 @@ from lanav.cli import main as lanav_main
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 @pytest.fixture
 def tiny(monkeypatch):
     """Make --quick mean the toy configuration, so the real CLI path runs in seconds."""

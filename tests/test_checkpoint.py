@@ -15,14 +15,6 @@ from lanav.train import checkpoint as ckmod
 from lanav.train.checkpoint import (CheckpointError, load_checkpoint, resolve_checkpoint, rng_state, save_checkpoint)
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def policy_for(backbone="gru", d=16, seed=0):
     torch.manual_seed(seed)
     cfg = ModelConfig(backbone=backbone, d_model=d, n_layers=1, context_length=4, text_encoder="hash", text_dim=8,

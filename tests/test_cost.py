@@ -19,14 +19,6 @@ from lanav.backbones import BACKBONES, build
 from lanav.backbones.cost import PAPER_GFLOPS, cost_table, flops_per_action, param_count
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 CASES = [("gru", {}, 0.0), ("transformer", {}, 0.0), ("transformer", {"acting": "recompute"}, 0.0),
          ("linear_transformer", {}, 0.12), ("deltanet", {"use_short_conv": True}, 0.12),
          ("gated_deltanet", {}, 0.12), ("wsla", {}, 0.12), ("wsla", {"expand": 2, "weighting": "uniform"}, 0.12)]

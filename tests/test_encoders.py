@@ -11,14 +11,6 @@ from lanav.encoders import CachedTextEncoder, HashTextEncoder, build_image_encod
 from lanav.encoders.cnn import CNNImageEncoder
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 # ------------------------------------------------------------------------------------------ CNN
 
 

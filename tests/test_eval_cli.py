@@ -29,17 +29,6 @@ def tiny_checkpoint(root, backbone="gru", seed=0, config=True, context_length=8)
     return save_checkpoint(root, model=pol, config=cfg if config else None, counters={"env_steps": 1})
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Tiny policies on a shared 2-core machine: one intra-op thread is many times faster."""
-    import torch
-
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def factory(ds, n, cfg, seed):
     return FakeVectorEnv(ds, n, cfg, seed)
 

@@ -9,6 +9,7 @@ import torch
 from lanav.layers.delta_rule import DeltaRuleMixer
 from lanav.layers.linear_attention import LinearAttentionMixer
 from lanav.layers.wsla import WSLAMixer
+from _numerics import rel
 
 D, H = 16, 2
 MIXERS = {
@@ -18,10 +19,6 @@ MIXERS = {
     "deltanet": lambda: DeltaRuleMixer(D, H, gated=False),
     "linear_transformer": lambda: LinearAttentionMixer(D, H),
 }
-
-
-def rel(a, b):
-    return ((a - b).norm() / b.norm().clamp_min(1e-300)).item()
 
 
 def step_vs_forward(m, x, st, es):

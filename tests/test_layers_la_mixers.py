@@ -10,6 +10,7 @@ from lanav.layers.delta_rule import DeltaRuleMixer
 from lanav.layers.linear_attention import LinearAttentionMixer
 from lanav.layers.short_conv import ShortConv
 from lanav.layers.wsla import WSLAMixer
+from _numerics import rel
 
 D, H = 16, 2
 
@@ -21,19 +22,6 @@ CONFIGS = {
     "wsla_e1": lambda **o: WSLAMixer(D, H, expand=1, **o),
     "wsla_e2_uniform_modelnorm": lambda **o: WSLAMixer(D, H, expand=2, weighting="uniform", norm="model", **o),
 }
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    # Small tensors: one intra-op thread is much faster on a shared machine; restored afterwards.
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
-def rel(a, b):
-    return ((a - b).norm() / b.norm().clamp_min(1e-300)).item()
 
 
 def build(name, dtype, short_conv, seed=0, chunk_size=8):

@@ -8,19 +8,7 @@ import torch.nn.functional as F
 
 from lanav import ops
 from lanav.ops import naive
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    # Small tensors: one intra-op thread is much faster on a shared machine; restored afterwards.
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
-def rel(a, b):
-    return ((a - b).norm() / b.norm().clamp_min(1e-300)).item()
+from _numerics import rel
 
 
 def make(B=3, T=41, H=2, K=6, V=5, dtype=torch.float64, seed=0, p_start=0.1):

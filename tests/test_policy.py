@@ -14,14 +14,6 @@ from lanav.policy import LANavPolicy, PolicyInputs
 H = W = 12
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """Tiny tensors: one intra-op thread is many times faster on a shared 2-core machine."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
 GOALS = ["chair", "bed", "potted plant", "tv"]
 
 

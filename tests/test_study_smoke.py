@@ -14,16 +14,6 @@ from lanav.eval.fake_env import FakeDataset, FakeVectorEnv
 from lanav.eval.study import STEPS, Study, StudyConfig, smoke_config
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    import torch
-
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def train_env(cfg, num_envs, seed):
     from lanav.train.fake_env import CorridorVectorEnv
 
