@@ -20,7 +20,6 @@ from __future__ import annotations
 
 from typing import Callable
 
-import torch
 from torch import Tensor, nn
 
 from lanav.backbones.base import Backbone

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from lanav.eval import paper_numbers as paper
-from lanav.eval.metrics import DISTANCE_BINS, VAL_SPLITS, mean_std_from_json, seed_row_from_json, summary_from_json
+from lanav.eval.metrics import VAL_SPLITS, mean_std_from_json, seed_row_from_json, summary_from_json
 from lanav.eval.tables import ablation_table, distance_table, hssd_table, markdown_table, table1
 
 

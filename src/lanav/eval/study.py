@@ -20,11 +20,10 @@ Steps (what the paper's Simulation Experiment section needs):
 
 from __future__ import annotations
 
-import copy
 import json
 import sys
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 

@@ -89,7 +89,23 @@ class GDNGates(nn.Module):
         return 2 * d_model * 2 * self.n_gates
 
 
-class DeltaRuleMixer(nn.Module):
+class ChunkedDeltaMixer(nn.Module):
+    """The training form shared by the delta-rule mixers (DeltaNet, Gated DeltaNet, WSLA): inputs (with the
+    optional short conv) -> ``_features`` (q, k, v, g, beta over the kernel's heads) -> one chunked kernel call
+    -> ``_output`` (readout, norm, gate, projection). Subclasses define ``qkv``, ``_features``, ``_output``,
+    ``chunk_size`` and their own one-token ``step``."""
+
+    def forward(self, x: Tensor, state: dict[str, Tensor], episode_start: Tensor | None
+                ) -> tuple[Tensor, dict[str, Tensor]]:
+        """x [B, T, D], state from init_state, episode_start bool [B, T] -> (y [B, T, D], new state)."""
+        qkv, conv_state = self.qkv(x, state, episode_start)
+        q, k, v, g, beta = self._features(x, qkv)
+        o, S = chunk_gated_delta_rule(q, k, v, g, beta, initial_state=state["S"], output_final_state=True,
+                                      episode_start=episode_start, chunk_size=self.chunk_size)
+        return self._output(x, o), {"S": S, **conv_state}
+
+
+class DeltaRuleMixer(ChunkedDeltaMixer):
     """DeltaNet (``gated=False``) or Gated DeltaNet (``gated=True``) token mixer; see the module docstring."""
 
     def __init__(self, d_model: int, num_heads: int = 4, *, layer_idx: int = 0, gated: bool = True,
@@ -141,15 +157,6 @@ class DeltaRuleMixer(nn.Module):
         return self.o_proj(o.reshape(*o.shape[:-2], self.d_model))
 
     # ----------------------------------------------------------------- interface
-    def forward(self, x: Tensor, state: dict[str, Tensor], episode_start: Tensor | None
-                ) -> tuple[Tensor, dict[str, Tensor]]:
-        """x [B, T, D], state from init_state, episode_start bool [B, T] -> (y [B, T, D], new state)."""
-        qkv, conv_state = self.qkv(x, state, episode_start)
-        q, k, v, g, beta = self._features(x, qkv)
-        o, S = chunk_gated_delta_rule(q, k, v, g, beta, initial_state=state["S"], output_final_state=True,
-                                      episode_start=episode_start, chunk_size=self.chunk_size)
-        return self._output(x, o), {"S": S, **conv_state}
-
     def step(self, x: Tensor, state: dict[str, Tensor], episode_start: Tensor | None
              ) -> tuple[Tensor, dict[str, Tensor]]:
         """x [B, D], episode_start bool [B] -> (y [B, D], new state); the token recurrence in few ops: one matmul

@@ -28,10 +28,10 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 from torch.utils.checkpoint import checkpoint
 
-from lanav.layers.delta_rule import GDNGates, HeadRMSNorm, l2norm, split_heads, state_dtype
+from lanav.layers.delta_rule import ChunkedDeltaMixer, GDNGates, HeadRMSNorm, l2norm, split_heads, state_dtype
 from lanav.layers.fused_weights import cached, fused_linear
 from lanav.layers.short_conv import QKVInput
-from lanav.ops import chunk_gated_delta_rule, gated_delta_step
+from lanav.ops import gated_delta_step
 
 WEIGHTINGS = ("learned", "uniform")
 NORMS = ("head", "model")
@@ -43,7 +43,7 @@ def _orthogonal_blocks(n: int, dim: int) -> Tensor:
     return q * torch.sign(torch.diagonal(r, dim1=-2, dim2=-1)).unsqueeze(-2)
 
 
-class WSLAMixer(nn.Module):
+class WSLAMixer(ChunkedDeltaMixer):
     """WSLA token mixer; see the module docstring."""
 
     name = "wsla"
@@ -96,7 +96,7 @@ class WSLAMixer(nn.Module):
 
     def _features(self, z: Tensor, qkv):
         """-> q, k [..., H*E, dk] (expanded, L2-normalised), v [..., H*E, dv] (shared), g, beta [..., H*E]."""
-        H, E, dk = self.num_heads, self.expand, self.head_dim
+        H, E = self.num_heads, self.expand
         q, k, v = (split_heads(x, H) for x in qkv)
         if torch.is_grad_enabled() and E > 1 and q.dim() == 4:
             # training form: recompute the E-times wider q, k path in the backward instead of keeping its
@@ -131,15 +131,6 @@ class WSLAMixer(nn.Module):
         else:
             u = self.o_norm(u.flatten(-2))
         return self.o_proj(u * F.silu(self.g_proj(z)))
-
-    def forward(self, x: Tensor, state: dict[str, Tensor], episode_start: Tensor | None
-                ) -> tuple[Tensor, dict[str, Tensor]]:
-        """x [B, T, D], episode_start bool [B, T] -> (y [B, T, D], new state)."""
-        qkv, conv_state = self.qkv(x, state, episode_start)
-        q, k, v, g, beta = self._features(x, qkv)
-        o, S = chunk_gated_delta_rule(q, k, v, g, beta, initial_state=state["S"], output_final_state=True,
-                                      episode_start=episode_start, chunk_size=self.chunk_size)
-        return self._output(x, o), {"S": S, **conv_state}
 
     def step(self, x: Tensor, state: dict[str, Tensor], episode_start: Tensor | None
              ) -> tuple[Tensor, dict[str, Tensor]]:

@@ -12,7 +12,6 @@ until ``num_episodes`` episodes have finished.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
 
 import numpy as np
 import torch
