@@ -121,7 +121,7 @@ def load_siglip(path_or_id: str | os.PathLike, allow_download: bool = False, dev
     except Exception as e:
         raise FileNotFoundError(
             f"SigLIP directory {str(path)!r}: its tokenizer could not be loaded ({type(e).__name__}: {e}). "
-            "Stock SigLIP tokenizers need the 'sentencepiece' package (pip install sentencepiece)."
+            "Stock SigLIP tokenizers need the 'sentencepiece' package (pip install 'lanav[siglip]' or pip install sentencepiece)."
         ) from e
     pre = _read_preprocessing(path, int(model.config.vision_config.image_size))
     max_len = min(_TEXT_MAX_LENGTH, int(model.config.text_config.max_position_embeddings))

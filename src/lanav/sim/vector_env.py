@@ -94,6 +94,19 @@ def _idle_episode() -> Episode:
                    object_category="", goals=[], geodesic_distance=0.0, euclidean_distance=0.0)
 
 
+def _field_sampler(home: Home, field: np.ndarray):
+    """The kernel arguments (before x, z) of ``geodesic.sample_field(home, field, .)``, so that the
+    per-step distance to goal skips the per-call checks and conversions; None where the home's
+    arrays are converted copies (then ``sample_field`` is called, which sees in-place edits)."""
+    if field.shape != home.cells.shape:
+        return None
+    nav, cells, obj, _, _ = geodesic._home_arrays(home)
+    if home.__dict__.get("_geodesic_arrays") is None:
+        return None
+    f, targets = geodesic._field_arrays(field)
+    return (nav, cells, obj, f, targets, float(home.cell_size))
+
+
 class _EpisodeStream:
     """The episode order of one env (see the module doc)."""
 
@@ -201,6 +214,8 @@ class OVONVectorEnv(gym.vector.VectorEnv):
         self._episodes: list[Episode | None] = [None] * N
         self._homes: list[Home | None] = [None] * N
         self._fields: list[np.ndarray | None] = [None] * N
+        self._samplers: list = [None] * N            # geodesic.field_sampler of each running episode
+        self._goals = np.array([""] * N, dtype=object)  # the goal text of every env (obs["goal"])
         self._experts: list[dict] = [{} for _ in range(N)]
         self._expert_cache: list[dict] = [{} for _ in range(N)]
         self._streams: list[_EpisodeStream] = []
@@ -224,6 +239,8 @@ class OVONVectorEnv(gym.vector.VectorEnv):
             self.prev_action[i] = 0
             self._episodes[i] = None
             self._fields[i] = None
+            self._samplers[i] = None
+            self._goals[i] = ""
             return
         ep = self.dataset.episodes[idx]
         home = self.dataset.home(ep.scene_id)
@@ -238,6 +255,8 @@ class OVONVectorEnv(gym.vector.VectorEnv):
             raise ValueError(f"episode {ep.episode_id!r} ({ep.scene_id}): no goal view point is reachable from "
                              f"start_position {list(ep.start_position)}")
         self._episodes[i], self._homes[i], self._fields[i] = ep, home, field
+        self._samplers[i] = _field_sampler(home, field)
+        self._goals[i] = ep.object_category
         self.env_home[i] = self.atlas.index(home)
         self.x[i], self.z[i] = x, z
         self.heading[i] = heading_from_quaternion(ep.start_rotation)
@@ -272,7 +291,7 @@ class OVONVectorEnv(gym.vector.VectorEnv):
         else:
             rgb, depth = out, None
         obs = {"rgb": rgb,
-               "goal": np.array([e.object_category if e is not None else "" for e in self._episodes], dtype=object),
+               "goal": self._goals.copy(),
                "prev_action": self.prev_action.copy()}
         if depth is not None:
             obs["depth"] = depth
@@ -295,8 +314,13 @@ class OVONVectorEnv(gym.vector.VectorEnv):
                          math.radians(cfg.tilt_angle), math.radians(cfg.max_tilt), bool(cfg.allow_sliding), running,
                          self._collided, self._moved)
         d_prev = self.d.copy()
-        for i in np.flatnonzero(running):
-            self.d[i] = geodesic.sample_field(self._homes[i], self._fields[i], (self.x[i], self.z[i]))
+        xs, zs, d, samplers = self.x.tolist(), self.z.tolist(), self.d, self._samplers
+        for i in np.flatnonzero(running).tolist():
+            sm = samplers[i]
+            if sm is not None:
+                d[i] = float(geodesic._sample(*sm, xs[i], zs[i], geodesic.EXACT_RADIUS))
+            else:
+                d[i] = geodesic.sample_field(self._homes[i], self._fields[i], (xs[i], zs[i]))
         stop = (a == STOP) & running
         reward, success = update_batch(d_prev, self.d, self._moved, self._collided, stop, running, self.path_length,
                                        self.collisions, self.num_steps, float(cfg.success_distance),
