@@ -506,29 +506,42 @@ def _render_env(n, P, kind, top, bottom, mat, floor_mat, rgb1, rgb2, rgb1u, rgb2
                     te_face_hi = (tp - ch) / tin
                     if bt <= 1e-6:
                         # floor-standing: the face extends the bottom front
-                        while lo < hi and pix_te[lo] <= te_face_hi:
-                            if not (floating and mask[n, lo - base] != 0):
-                                p = pix[lo]
-                                q3 = (nP + p) * 3
-                                if pat == 0:
-                                    sel = 0
-                                elif pat == 2:
-                                    sel = vband
-                                else:
+                        if pat == 0 or pat == 2:
+                            # one colour for the whole face span
+                            sel = 0 if pat == 0 else vband
+                            c_r = b_r if sel else a_r
+                            c_g = b_g if sel else a_g
+                            c_b = b_b if sel else a_b
+                            dfac = tin
+                            while lo < hi and pix_te[lo] <= te_face_hi:
+                                if not (floating and mask[n, lo - base] != 0):
+                                    p = pix[lo]
+                                    q3 = (nP + p) * 3
+                                    rgb[q3] = c_r
+                                    rgb[q3 + 1] = c_g
+                                    rgb[q3 + 2] = c_b
+                                    if want_depth:
+                                        depth[nP + p] = dfac * pix_inv_hn[lo]
+                                lo += 1
+                        else:
+                            while lo < hi and pix_te[lo] <= te_face_hi:
+                                if not (floating and mask[n, lo - base] != 0):
+                                    p = pix[lo]
+                                    q3 = (nP + p) * 3
                                     sel = _band(ch + pix_te[lo] * tin, period)
                                     if pat == 3:
                                         sel ^= vband
-                                if sel:
-                                    rgb[q3] = b_r
-                                    rgb[q3 + 1] = b_g
-                                    rgb[q3 + 2] = b_b
-                                else:
-                                    rgb[q3] = a_r
-                                    rgb[q3 + 1] = a_g
-                                    rgb[q3 + 2] = a_b
-                                if want_depth:
-                                    depth[nP + p] = tin * pix_inv_hn[lo]
-                            lo += 1
+                                    if sel:
+                                        rgb[q3] = b_r
+                                        rgb[q3 + 1] = b_g
+                                        rgb[q3 + 2] = b_b
+                                    else:
+                                        rgb[q3] = a_r
+                                        rgb[q3 + 1] = a_g
+                                        rgb[q3 + 2] = a_b
+                                    if want_depth:
+                                        depth[nP + p] = tin * pix_inv_hn[lo]
+                                lo += 1
                         if tp < ch:
                             # its top, seen from above, up to the far edge
                             te_top = (tp - ch) / t_out
