@@ -79,11 +79,13 @@ class GDNGates(nn.Module):
 
     def forward(self, z: Tensor) -> tuple[Tensor, Tensor]:
         """z [..., D] -> (g, beta) each [..., n_gates], in float32 (float64 for float64 z)."""
-        wd = state_dtype(z.dtype)
-        a = self.a_proj(z).to(wd)
-        g = -torch.exp(self.A_log.to(wd)) * F.softplus(a + self.dt_bias.to(wd))
-        beta = torch.sigmoid(self.b_proj(z).to(wd))
-        return g, beta
+        return self.decay(self.a_proj(z)), torch.sigmoid(self.b_proj(z).to(state_dtype(z.dtype)))
+
+    def decay(self, a: Tensor) -> Tensor:
+        """The log decay g = -exp(A_log) * softplus(a + dt_bias) of projected ``a`` [..., n_gates], in the state dtype
+        (the acting steps project ``a`` inside their fused input matmul and call this)."""
+        wd = state_dtype(a.dtype)
+        return -torch.exp(self.A_log.to(wd)) * F.softplus(a.to(wd) + self.dt_bias.to(wd))
 
     def flops_per_step(self, d_model: int) -> int:
         return 2 * d_model * 2 * self.n_gates
@@ -168,17 +170,12 @@ class DeltaRuleMixer(ChunkedDeltaMixer):
         W, b = fused_linear(self, "_step_in", lin)
         parts = F.linear(x, W, b).split([d, d, d] + ([d, H, H] if self.gated else [H]), dim=-1)
         q, k, v = parts[:3]
-        conv_state: dict[str, Tensor] = {}
-        if self.qkv.use_short_conv:
-            (q, k, v), conv_state = self.qkv.conv_step((q, k, v), state, episode_start)
-            qk = torch.stack([q, k], dim=1)
-        else:
-            qk = F.silu(torch.stack([q, k], dim=1))  # [B, 2, d]
+        qk, v, conv_state = self.qkv.activate_step(q, k, v, state, episode_start)
         qk = l2norm(qk.view(-1, 2, H, dk))
         wd = state_dtype(x.dtype)
         if self.gated:
             gate, a, bl = parts[3:]
-            g = -torch.exp(self.gates.A_log.to(wd)) * F.softplus(a.to(wd) + self.gates.dt_bias.to(wd))
+            g = self.gates.decay(a)
         else:
             gate, g, bl = None, None, parts[3]
         beta = torch.sigmoid(bl.to(wd))

@@ -125,6 +125,15 @@ class QKVInput(nn.Module):
             outs.append(y)
         return tuple(outs), new
 
+    def activate_step(self, q: Tensor, k: Tensor, v: Tensor, state: dict[str, Tensor], episode_start: Tensor | None
+                      ) -> tuple[Tensor, Tensor, dict[str, Tensor]]:
+        """The delta-rule mixers' one-token q/k activation: (q, k, v) each [B, dim] -> (qk [B, 2, dim] after the
+        short conv's SiLU, or a plain SiLU without it; v; new conv state)."""
+        if self.use_short_conv:
+            (q, k, v), conv_state = self.conv_step((q, k, v), state, episode_start)
+            return torch.stack([q, k], dim=1), v, conv_state
+        return F.silu(torch.stack([q, k], dim=1)), v, {}
+
     def flops_per_step(self, d_model: int) -> int:
         """2 * d_model * (q_dim + k_dim + v_dim) for the projections, plus the convs'."""
         f = 2 * d_model * sum(self.dims)

@@ -145,12 +145,7 @@ class WSLAMixer(ChunkedDeltaMixer):
         lin = (self.qkv.q_proj, self.qkv.k_proj, self.qkv.v_proj, self.g_proj, self.gates.a_proj, self.gates.b_proj)
         W, b = fused_linear(self, "_step_in", lin)
         q, k, v, gate, a, bl = F.linear(x, W, b).split([d, d, d, d, HE, HE], dim=-1)
-        conv_state: dict[str, Tensor] = {}
-        if self.qkv.use_short_conv:
-            (q, k, v), conv_state = self.qkv.conv_step((q, k, v), state, episode_start)
-            qk = torch.stack([q, k], dim=1)
-        else:
-            qk = F.silu(torch.stack([q, k], dim=1))  # [B, 2, d]
+        qk, v, conv_state = self.qkv.activate_step(q, k, v, state, episode_start)
         qk = qk.view(-1, 2 * H, dk)
         if E > 1:
             W_exp = cached(self, "_step_exp", (self.W_exp_q, self.W_exp_k),
@@ -158,8 +153,7 @@ class WSLAMixer(ChunkedDeltaMixer):
             qk = (W_exp.to(qk.dtype) @ qk.transpose(0, 1).transpose(1, 2)).permute(2, 0, 1)  # [B, 2H, E dk]
         qk = l2norm(qk.reshape(-1, 2, HE, dk))
         wd = state_dtype(x.dtype)
-        gt = self.gates
-        g = -torch.exp(gt.A_log.to(wd)) * F.softplus(a.to(wd) + gt.dt_bias.to(wd))
+        g = self.gates.decay(a)
         beta = torch.sigmoid(bl.to(wd))
         vv = v.view(-1, H, 1, dk).expand(-1, H, E, dk).reshape(-1, HE, dk)
         o, S = gated_delta_step(qk[:, 0], qk[:, 1], vv, g, beta, state["S"], episode_start=episode_start)
