@@ -183,19 +183,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--memory", action="store_true",
                     help="peak memory (subprocess ru_maxrss) of fwd+bwd, memory-lean vs plain graph, instead of time")
     a = ap.parse_args(argv)
+    progress = lambda line: print(line, file=sys.stderr, flush=True)  # noqa: E731
     if a.memory:
         size = {n: (getattr(a, n) or m) for n, m in (("B", 32), ("T", 500), ("H", 16))}
-        rows = run_memory_bench(**size, K=a.K, V=a.V, chunk_size=a.chunk_size, threads=a.threads,
-                                progress=lambda line: print(line, file=sys.stderr, flush=True))
+        rows = run_memory_bench(**size, K=a.K, V=a.V, chunk_size=a.chunk_size, threads=a.threads, progress=progress)
         print(format_memory_rows(rows))
-        if a.json:
-            with open(a.json, "w") as f:
-                json.dump(rows, f, indent=2)
-        return 0
-    rows = run_kernel_bench(B=a.B or 8, T=a.T or 512, H=a.H or 4, K=a.K, V=a.V, repeats=a.repeats, device=a.device,
-                            chunk_size=a.chunk_size, threads=a.threads,
-                            progress=lambda line: print(line, file=sys.stderr, flush=True))
-    print(format_rows(rows))
+    else:
+        rows = run_kernel_bench(B=a.B or 8, T=a.T or 512, H=a.H or 4, K=a.K, V=a.V, repeats=a.repeats,
+                                device=a.device, chunk_size=a.chunk_size, threads=a.threads, progress=progress)
+        print(format_rows(rows))
     if a.json:
         with open(a.json, "w") as f:
             json.dump(rows, f, indent=2)
