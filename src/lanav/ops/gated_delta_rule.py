@@ -156,52 +156,77 @@ def _chunk_local(qc, kc, vc, gc, bc, masks, inv=None) -> dict[str, Tensor]:
 
     qc (scaled), kc [G, B, H, C, K]; vc [G, B, H, C, V]; gc, bc [G, B, H, C]; masks () or (same [G, B, 1, C, C],
     first, last [G, B, 1, C], carry [G, B, 1]); ``inv`` the UT inverse if already known (the backward).
-    Returns a dict: U [.., C, V], W [.., C, K], P [.., C, C], Qg [.., C, K], Kd_t [.., K, C], carry [G, B, H, 1, 1]
-    (see the module docstring) and the intermediates the hand-written backward reads: G, D, kk, QK, eG_f, kd_w, rhs,
-    inv, UW.
+    Returns a dict (see the module docstring): X = (I + A)^-1 [.., C, C], P [.., C, C], Kb = beta exp(G) f K,
+    Vb = beta V, Qg = Q exp(G) f, Kd = K exp(G_last - G) l [.., C, K or V], c [G, B, H, 1], and the
+    intermediates the hand-written backward reads: G, D, kk, QK, eG_f, a = beta exp(G) f, kd_w = exp(G_last - G) l.
     """
-    C, K, V = kc.shape[-2], kc.shape[-1], vc.shape[-1]
+    C = kc.shape[-2]
     same, first, last, carry_seg = masks if masks else (None, None, None, None)
     G = gc.cumsum(-1)  # [G, B, H, C]
     causal = torch.ones(C, C, dtype=torch.bool, device=qc.device).tril()
     valid = causal if same is None else (same & causal)
+    # masked in log space before exp: no inf * 0 for strong decays
     D = torch.exp((G.unsqueeze(-1) - G.unsqueeze(-2)).masked_fill(~valid, float("-inf")))  # [G, B, H, C, C]
     kk = kc @ kc.transpose(-1, -2)
     if inv is None:
-        strict = torch.ones(C, C, dtype=torch.bool, device=qc.device).tril(-1)
-        inv = unit_lower_inverse((bc.unsqueeze(-1) * kk * D).masked_fill(~strict, 0.0))  # (I + A)^-1
+        # A = beta_i (k_i . k_j) D_ij; only its strict lower triangle is read by the inverse (no masking needed)
+        inv = unit_lower_inverse(kk * D * bc.unsqueeze(-1))
     eG = torch.exp(G)
     eG_f = eG if first is None else eG * first
-    rhs = torch.cat([bc.unsqueeze(-1) * vc, (bc * eG_f).unsqueeze(-1) * kc], dim=-1)
-    UW = inv @ rhs  # [U | W] = (I + A)^-1 [beta V | beta K exp(G) f]
-    U, W = UW.split([V, K], dim=-1)
-    QK = qc @ kc.transpose(-1, -2)
-    P = QK * D
-    Qg = qc * eG_f.unsqueeze(-1)  # queries that read the entering state
+    a = bc * eG_f
     G_last = G[..., -1:]
-    kd_w = torch.exp(G_last - G)
+    kd_w = torch.exp(G_last - G)  # G_last <= G: no overflow
     if last is not None:
         kd_w = kd_w * last
-    Kd_t = (kc * kd_w.unsqueeze(-1)).transpose(-1, -2)  # keys that reach the leaving state
-    carry = torch.exp(G_last).unsqueeze(-1)  # [G, B, H, 1, 1]
+    c = torch.exp(G_last)  # [G, B, H, 1]
     if carry_seg is not None:
-        carry = carry * carry_seg[..., None, None]
-    return dict(U=U, W=W, P=P, Qg=Qg, Kd_t=Kd_t, carry=carry, G=G, D=D, kk=kk, QK=QK, eG_f=eG_f, kd_w=kd_w, rhs=rhs,
-                inv=inv, UW=UW)
+        c = c * carry_seg.unsqueeze(-1)
+    QK = qc @ kc.transpose(-1, -2)
+    return dict(X=inv, P=QK * D, Kb=kc * a.unsqueeze(-1), Vb=vc * bc.unsqueeze(-1), Qg=qc * eG_f.unsqueeze(-1),
+                Kd=kc * kd_w.unsqueeze(-1), c=c, G=G, D=D, kk=kk, QK=QK, eG_f=eG_f, a=a, kd_w=kd_w)
 
 
-def _scan(L: dict[str, Tensor], S: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-    """The sequential part over the G chunks of ``L`` (from :func:`_chunk_local`), entering state S [B, H, K, V].
-    Returns o [G, B, H, C, V], the entering states [G, B, H, K, V], the leaving state and V' [G, B, H, C, V]."""
-    U, W, Kd_t, carry = L["U"], L["W"], L["Kd_t"], L["carry"]
-    entering, v_new = [], []
-    for n in range(U.shape[0]):  # two matmuls per chunk
-        entering.append(S)
-        vn = U[n] - W[n] @ S  # V' [B, H, C, V]
-        v_new.append(vn)
-        S = carry[n] * S + Kd_t[n] @ vn
-    St, Vn = torch.stack(entering), torch.stack(v_new)
-    return L["Qg"] @ St + L["P"] @ Vn, St, S, Vn  # the outputs of all chunks at once
+def _heads(x: Tensor) -> Tensor:
+    """[G, B, H, r, c] -> [G, B * H, r, c] (a view: the chunk-major tensors are contiguous)."""
+    return x.flatten(1, 2)
+
+
+def _scan(L: dict[str, Tensor], S: Tensor, out: tuple[Tensor, Tensor, Tensor] | None = None
+          ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """The sequential part over the G chunks of ``L`` (from :func:`_chunk_local`), entering state S [B, H, K, V]:
+    per chunk R = Vb - Kb S (one baddbmm), V' = X R, S <- c S + Kd^T V'; then the outputs of all chunks at once,
+    O = Qg S_n + P V'. Returns o [G, B, H, C, V], the entering states [G, B, H, K, V], the leaving state and
+    V' [G, B, H, C, V].
+
+    ``out`` = (o, states, V') preallocated (no autograd: the lean Function's forward): every result is written in
+    place (no stacking copies). Without ``out`` the same ops run out of place, so autograd can differentiate them
+    (and both give bitwise the same numbers)."""
+    Kb, Vb, X, Kd = (_heads(L[n]) for n in ("Kb", "Vb", "X", "Kd"))
+    c = _heads(L["c"].unsqueeze(-1))  # [G, BH, 1, 1]
+    n_g, (B, H, K, V) = Kb.shape[0], S.shape
+    S = S.reshape(B * H, K, V)
+    if out is None:
+        entering, v_new = [], []
+        for n in range(n_g):
+            entering.append(S)
+            vn = torch.bmm(X[n], torch.baddbmm(Vb[n], Kb[n], S, alpha=-1.0))
+            v_new.append(vn)
+            S = torch.baddbmm(S * c[n], Kd[n].transpose(-1, -2), vn)
+        St, Vn = torch.stack(entering), torch.stack(v_new)
+        o = torch.baddbmm(torch.bmm(L["Qg"].flatten(0, 2), St.flatten(0, 1)), L["P"].flatten(0, 2), Vn.flatten(0, 1))
+    else:
+        o, St, Vn = (x.flatten(0, 2) if x.dim() == 5 else x for x in out)
+        St, Vn = St.view(n_g, B * H, K, V), Vn.view(n_g, B * H, -1, V)
+        St[0].copy_(S)
+        for n in range(n_g):
+            S = St[n]
+            torch.bmm(X[n], torch.baddbmm(Vb[n], Kb[n], S, alpha=-1.0), out=Vn[n])
+            nxt = St[n + 1] if n + 1 < n_g else torch.empty_like(S)
+            torch.mul(S, c[n], out=nxt).baddbmm_(Kd[n].transpose(-1, -2), Vn[n])
+            S = nxt
+        torch.bmm(L["Qg"].flatten(0, 2), St.flatten(0, 1), out=o).baddbmm_(L["P"].flatten(0, 2), Vn.flatten(0, 1))
+    C = Vn.shape[-2]
+    return o.view(n_g, B, H, C, V), St.view(n_g, B, H, K, V), S.view(B, H, K, V), Vn.view(n_g, B, H, C, V)
 
 
 def _chunk_groups(qc, kc, vc, gc, bc, S, masks, group, keep=False):
@@ -211,90 +236,86 @@ def _chunk_groups(qc, kc, vc, gc, bc, S, masks, group, keep=False):
     Under autograd the groups' results are concatenated; without it (the lean Function's forward) they are
     written into preallocated outputs, so no second copy of o and the states exists at the peak."""
     N, C, V, K = qc.shape[0], qc.shape[-2], vc.shape[-1], kc.shape[-1]
-    if group >= N:  # one group: its results are the outputs, nothing to assemble
-        L = _chunk_local(qc, kc, vc, gc, bc, masks)
-        o, St, S, Vn = _scan(L, S)
-        return o, St, S, ((L["inv"], Vn) if keep else None)
     fill = not torch.is_grad_enabled()
     if fill:
         o_all = qc.new_empty(*qc.shape[:-1], V)
         st_all = qc.new_empty(N, *S.shape)
-        inv_all = qc.new_empty(*qc.shape[:-1], C) if keep else None
-        vn_all = qc.new_empty(*qc.shape[:-1], V) if keep else None
-    outs, states = [], []
+        vn_all = qc.new_empty(*qc.shape[:-1], V)
+        inv_all = qc.new_empty(*qc.shape[:-1], C) if keep and group < N else None
+    outs, states, inv = [], [], None
     for a in range(0, N, group):
         sl = slice(a, min(a + group, N))
         L = _chunk_local(qc[sl], kc[sl], vc[sl], gc[sl], bc[sl], tuple(m[sl] for m in masks))
-        o, St, S, Vn = _scan(L, S)
         if fill:
-            o_all[sl], st_all[sl] = o, St
-            if keep:
-                inv_all[sl], vn_all[sl] = L["inv"], Vn
+            _, _, S, _ = _scan(L, S, out=(o_all[sl], st_all[sl], vn_all[sl]))
+            if inv_all is not None:
+                inv_all[sl] = L["X"]
+            else:
+                inv = L["X"]  # one group: its inverses are the whole result
         else:
+            o, St, S, _ = _scan(L, S)
             outs.append(o)
             states.append(St)
-        del L, o, St, Vn
+        del L
     if fill:
-        return o_all, st_all, S, ((inv_all, vn_all) if keep else None)
+        return o_all, st_all, S, ((inv if inv_all is None else inv_all, vn_all) if keep else None)
     return torch.cat(outs), torch.cat(states), S, None
 
 
-def _local_backward(L: dict[str, Tensor], qc, kc, vc, bc, masks, dU, dW, dP, dQg, dKd_t, dcarry):
-    """Gradients of the chunk-local part (:func:`_chunk_local`) by hand: from the gradients of its outputs
-    U, W, P, Qg, Kd_t, carry to those of qc, kc, vc, gc, bc. The UT step uses d(I + A)^-1 = -X dA X, so
-    dA = -(X^T dUW) UW^T = -drhs UW^T on the strict lower triangle."""
-    V = vc.shape[-1]
-    first = masks[1] if masks else None  # (last is already inside kd_w)
-    D, kk, eG_f, kd_w, inv = L["D"], L["kk"], L["eG_f"], L["kd_w"], L["inv"]
-    # Qg = qc * eG_f;  P = QK * D
-    dq = dQg * eG_f.unsqueeze(-1)
-    deG_f = (dQg * qc).sum(-1)
+def _local_backward(L: dict[str, Tensor], qc, kc, vc, bc, masks, dQg, dKb_neg, dR, dAneg, dP, dKd, dc):
+    """Gradients of the chunk-local part (:func:`_chunk_local`) by hand, from those of its outputs to those of qc,
+    kc, vc, gc, bc. Takes dQg, dKd [.., C, K], dR = dVb [.., C, V], dP [.., C, C], dc [G, B, H, 1] and, with the
+    sign left to here (so no negation pass), dKb_neg = -dKb [.., C, K] and dAneg = -dA [.., C, C] (any upper and
+    diagonal part is ignored). The UT step: V' = X R with X = (I + A)^-1 gives dA = -X^T dV' R^T X^T = -dR V'^T."""
+    first = masks[1] if masks else None  # (last is inside kd_w)
+    D, kk, eG_f, a, kd_w, P = L["D"], L["kk"], L["eG_f"], L["a"], L["kd_w"], L["P"]
+    fl = lambda x: x.flatten(0, 2)  # noqa: E731  [G, B, H, r, c] -> [GBH, r, c] views for the batched matmuls
+    # P = QK * D
     dQK = dP * D
-    dq = dq + dQK @ kc
-    dk = dQK.transpose(-1, -2) @ qc
-    # UW = inv @ rhs, rhs = [beta v | beta eG_f k]
-    inv_t = inv.transpose(-1, -2)
-    drv, drk = inv_t @ dU, inv_t @ dW  # d rhs, by halves (no concatenated copy)
-    dA = torch.tril(-(drv @ L["U"].transpose(-1, -2) + drk @ L["W"].transpose(-1, -2)), diagonal=-1)
-    dv = drv * bc.unsqueeze(-1)
-    db = (drv * vc).sum(-1)
-    dk = dk + drk * (bc * eG_f).unsqueeze(-1)
-    dbe = (drk * kc).sum(-1)
-    db = db + dbe * eG_f
-    deG_f = deG_f + dbe * bc
-    # A = beta_i (k_i . k_j) D_ij on the strict lower triangle (dA is zero elsewhere)
-    dAD = dA * D
-    X = dAD * kk
-    db = db + X.sum(-1)
-    dkk = dAD * bc.unsqueeze(-1)
-    dk = dk + (dkk + dkk.transpose(-1, -2)) @ kc
-    # D_ij = exp(G_i - G_j) where valid (0 elsewhere): dL/dD * D from P = QK * D and from A
-    dGd = dP * L["P"] + X * bc.unsqueeze(-1)
-    dG = dGd.sum(-1) - dGd.sum(-2)
-    # eG_f = exp(G) * first
-    dG = dG + (deG_f if first is None else deG_f * first) * eG_f
-    # Kd_t = (k * kd_w)^T, kd_w = exp(G_last - G) * last
-    dKd = dKd_t.transpose(-1, -2)
-    dk = dk + dKd * kd_w.unsqueeze(-1)
-    dterm = (dKd * kc).sum(-1) * kd_w
-    dG_last = dterm.sum(-1)
-    dG = dG - dterm
-    # carry = exp(G_last) * c
-    dG_last = dG_last + (dcarry * L["carry"]).flatten(-3)
-    dG = torch.cat([dG[..., :-1], (dG[..., -1] + dG_last).unsqueeze(-1)], dim=-1)
+    dGd = dP.mul_(P)  # dL/dD * D from P (dP is ours: reused in place)
+    # Qg = q exp(G) f
+    dq = dQg * eG_f.unsqueeze(-1)
+    fl(dq).baddbmm_(fl(dQK), fl(kc))
+    deG_f = (dQg * qc).sum(-1)
+    dk = torch.bmm(fl(dQK).transpose(-1, -2), fl(qc)).view_as(kc)
+    # Kb = k a, a = beta exp(G) f
+    dk.addcmul_(dKb_neg, a.unsqueeze(-1), value=-1.0)
+    da = (dKb_neg * kc).sum(-1).neg_()
+    # Kd = k kd_w, kd_w = exp(G_last - G) l
+    dk.addcmul_(dKd, kd_w.unsqueeze(-1))
+    dterm = (dKd * kc).sum(-1).mul_(kd_w)
+    # Vb = beta v
+    dv = dR * bc.unsqueeze(-1)
+    db = (dR * vc).sum(-1).addcmul_(da, eG_f)
+    deG_f.addcmul_(da, bc)
+    # A = beta_i (k_i . k_j) D_ij on the strict lower triangle
+    dAD = dAneg.mul_(D).neg_()
+    dAD.diagonal(dim1=-2, dim2=-1).zero_()  # D is lower incl. the diagonal: dA lives on the strict part only
+    Y = dAD * kk
+    db.add_(Y.sum(-1))
+    dkk = dAD.mul_(bc.unsqueeze(-1))
+    fl(dk).baddbmm_(fl(dkk + dkk.transpose(-1, -2)), fl(kc))
+    dGd.addcmul_(Y, bc.unsqueeze(-1))
+    # D_ij = exp(G_i - G_j): dG_i += sum_j dGd_ij, dG_j -= sum_i dGd_ij
+    dG = dGd.sum(-1).sub_(dGd.sum(-2)).sub_(dterm)
+    dG.addcmul_(deG_f if first is None else deG_f * first, eG_f)  # eG_f = exp(G) f
+    # G_last enters kd_w and c = exp(G_last) carry
+    dG[..., -1:].add_(dterm.sum(-1, keepdim=True)).addcmul_(dc, L["c"])
     dg = dG.flip(-1).cumsum(-1).flip(-1)  # G = cumsum(g)
     return dq, dk, dv, dg, db
 
 
 class _LeanChunk(torch.autograd.Function):
     """The chunked recurrence with a memory-lean, hand-written backward: saves only its inputs, the state entering
-    every chunk ([N, B, H, K, V]) and the UT inverses ([N, B, H, C, C]); the backward recomputes the rest of the
-    chunk-local part one group of chunks at a time.
+    every chunk ([N, B, H, K, V]), V' ([N, B, H, C, V]) and the UT inverses ([N, B, H, C, C]); the backward
+    recomputes the rest of the chunk-local part one group of chunks at a time.
 
     Backward of chunk n (S_n known, dS_{n+1} the gradient of the state leaving it, dO_n of its output), from
-    V'_n = U_n - W_n S_n, O_n = Qg_n S_n + P_n V'_n, S_{n+1} = c_n S_n + Kd_n V'_n:
-        dV'_n = P_n^T dO_n + Kd_n^T dS_{n+1};   dS_n = Qg_n^T dO_n + c_n dS_{n+1} - W_n^T dV'_n
-    (last chunk to first), then :func:`_local_backward` for the group's chunk-local part.
+    R_n = Vb_n - Kb_n S_n, V'_n = X_n R_n, O_n = Qg_n S_n + P_n V'_n, S_{n+1} = c_n S_n + Kd_n^T V'_n:
+        dV'_n = P_n^T dO_n + Kd_n dS_{n+1};  dR_n = X_n^T dV'_n;  dS_n = Qg_n^T dO_n + c_n dS_{n+1} - Kb_n^T dR_n
+    (last chunk to first; P^T dO and Qg^T dO for the whole group before the loop), then for the group at once
+    dQg = dO S^T, dKb = -dR S^T, dA = -dR V'^T, dKd = V' dS_{n+1}^T, dP = dO V'^T, dc = <dS_{n+1}, S_n> and
+    :func:`_local_backward`.
     """
 
     @staticmethod
@@ -309,34 +330,53 @@ class _LeanChunk(torch.autograd.Function):
     def backward(ctx, dO, dS):
         qc, kc, vc, gc, bc, states, inv, vn, *masks = ctx.saved_tensors
         N, group = qc.shape[0], ctx.group
+        B, H, C, K, V = qc.shape[1], qc.shape[2], qc.shape[3], qc.shape[4], vc.shape[-1]
         if dO is None:
-            dO = states.new_zeros(*states.shape[:3], qc.shape[-2], vc.shape[-1])
-        dS = torch.zeros_like(states[0]) if dS is None else dS
+            dO = vn.new_zeros(vn.shape)
+        dS = states.new_zeros(states.shape[1:]) if dS is None else dS
+        dS = dS.reshape(B * H, K, V)
         want = ctx.needs_input_grad[1:6]
         grads = [torch.empty_like(x) if w else None for x, w in zip((qc, kc, vc, gc, bc), want)]
+        fl = lambda x: x.flatten(0, 2)  # noqa: E731
         for a in reversed(range(0, N, group)):
             sl = slice(a, min(a + group, N))
             ms = tuple(m[sl] for m in masks)
             L = _chunk_local(qc[sl], kc[sl], vc[sl], gc[sl], bc[sl], ms, inv=inv[sl])
-            St, dOg = states[sl], dO[sl]
-            P, Qg, W, Kd_t, carry = L["P"], L["Qg"], L["W"], L["Kd_t"], L["carry"]
+            St, Vn, dOg = states[sl], vn[sl], dO[sl]
             n_g = St.shape[0]
-            dS_next, dvs = [None] * n_g, [None] * n_g
+            Kb, X, Kd = (_heads(L[x]) for x in ("Kb", "X", "Kd"))
+            c = _heads(L["c"].unsqueeze(-1))
+            # dSb[n] = gradient of the state entering chunk n (n < n_g), dSb[n_g] = of the state leaving the group
+            dSb = St.new_empty(n_g + 1, B * H, K, V)
+            torch.bmm(fl(L["Qg"]).transpose(-1, -2), fl(dOg), out=dSb[:n_g].flatten(0, 1))
+            dSb[n_g].copy_(dS)
+            dVp = torch.bmm(fl(L["P"]).transpose(-1, -2), fl(dOg)).view(n_g, B * H, C, V)
+            dR = torch.empty_like(dVp)
             for n in reversed(range(n_g)):
-                dS_next[n] = dS
-                dvs[n] = P[n].transpose(-1, -2) @ dOg[n] + Kd_t[n].transpose(-1, -2) @ dS
-                dS = Qg[n].transpose(-1, -2) @ dOg[n] + carry[n] * dS - W[n].transpose(-1, -2) @ dvs[n]
-            dSn, dV = torch.stack(dS_next), torch.stack(dvs)
-            Vn = vn[sl]
-            dcarry = (dSn * St).sum((-1, -2), keepdim=True)
-            g5 = _local_backward(L, qc[sl], kc[sl], vc[sl], bc[sl], ms, dU=dV, dW=-(dV @ St.transpose(-1, -2)),
-                                 dP=dOg @ Vn.transpose(-1, -2), dQg=dOg @ St.transpose(-1, -2),
-                                 dKd_t=dSn @ Vn.transpose(-1, -2), dcarry=dcarry)
+                dVp[n].baddbmm_(Kd[n], dSb[n + 1])
+                torch.bmm(X[n].transpose(-1, -2), dVp[n], out=dR[n])
+                dSb[n].addcmul_(dSb[n + 1], c[n]).baddbmm_(Kb[n].transpose(-1, -2), dR[n], alpha=-1.0)
+            dS = dSb[0]
+            del dVp
+            dSn = dSb[1:].view(n_g, B, H, K, V)  # gradients of the states leaving each chunk
+            dc = (dSn * St).sum((-1, -2)).unsqueeze(-1)  # [n_g, B, H, 1]
+            St_t = fl(St).transpose(-1, -2)
+            dR5 = dR.view(n_g, B, H, C, V)
+            g5 = _local_backward(
+                L, qc[sl], kc[sl], vc[sl], bc[sl], ms,
+                dQg=torch.bmm(fl(dOg), St_t).view(n_g, B, H, C, K),
+                dKb_neg=torch.bmm(fl(dR5), St_t).view(n_g, B, H, C, K),
+                dR=dR5,
+                dAneg=torch.bmm(fl(dR5), fl(Vn).transpose(-1, -2)).view(n_g, B, H, C, C),
+                dP=torch.bmm(fl(dOg), fl(Vn).transpose(-1, -2)).view(n_g, B, H, C, C),
+                dKd=torch.bmm(fl(Vn), fl(dSn).transpose(-1, -2)).view(n_g, B, H, C, K),
+                dc=dc)
             for out, x in zip(grads, g5):
                 if out is not None:
                     out[sl] = x
-            del L, g5
-        return (None, *grads, dS if ctx.needs_input_grad[6] else None, *([None] * len(masks)))
+            del L, g5, dSb, dR
+        dS0 = dS.view(B, H, K, V) if ctx.needs_input_grad[6] else None
+        return (None, *grads, dS0, *([None] * len(masks)))
 
 
 def fused_recurrent_gated_delta_rule(q: Tensor, k: Tensor, v: Tensor, g: Tensor | None, beta: Tensor,
