@@ -165,8 +165,10 @@ def _chunk_local(qc, kc, vc, gc, bc, masks, inv=None) -> dict[str, Tensor]:
     G = gc.cumsum(-1)  # [G, B, H, C]
     causal = torch.ones(C, C, dtype=torch.bool, device=qc.device).tril()
     valid = causal if same is None else (same & causal)
-    # masked in log space before exp: no inf * 0 for strong decays
-    D = torch.exp((G.unsqueeze(-1) - G.unsqueeze(-2)).masked_fill(~valid, float("-inf")))  # [G, B, H, C, C]
+    # exp only of the valid differences (those above the diagonal can overflow), zero elsewhere; two selects
+    # are cheaper than a masked fill with -inf (exp is slow on -inf and other underflowing inputs)
+    diff = G.unsqueeze(-1) - G.unsqueeze(-2)
+    D = torch.where(valid, torch.exp(torch.where(valid, diff, 0.0)), 0.0)  # [G, B, H, C, C]
     kk = kc @ kc.transpose(-1, -2)
     if inv is None:
         # A = beta_i (k_i . k_j) D_ij; only its strict lower triangle is read by the inverse (no masking needed)
@@ -331,12 +333,13 @@ class _LeanChunk(torch.autograd.Function):
         qc, kc, vc, gc, bc, states, inv, vn, *masks = ctx.saved_tensors
         N, group = qc.shape[0], ctx.group
         B, H, C, K, V = qc.shape[1], qc.shape[2], qc.shape[3], qc.shape[4], vc.shape[-1]
-        if dO is None:
-            dO = vn.new_zeros(vn.shape)
+        # dO arrives as the (permuted) gradient of the [B, T, H, V] output: one copy to chunk-major, else every
+        # batched matmul that reads it copies each of its matrices
+        dO = vn.new_zeros(vn.shape) if dO is None else dO.contiguous()
         dS = states.new_zeros(states.shape[1:]) if dS is None else dS
         dS = dS.reshape(B * H, K, V)
         want = ctx.needs_input_grad[1:6]
-        grads = [torch.empty_like(x) if w else None for x, w in zip((qc, kc, vc, gc, bc), want)]
+        grads = [torch.empty_like(x) if w and group < N else None for x, w in zip((qc, kc, vc, gc, bc), want)]
         fl = lambda x: x.flatten(0, 2)  # noqa: E731
         for a in reversed(range(0, N, group)):
             sl = slice(a, min(a + group, N))
@@ -371,9 +374,12 @@ class _LeanChunk(torch.autograd.Function):
                 dP=torch.bmm(fl(dOg), fl(Vn).transpose(-1, -2)).view(n_g, B, H, C, C),
                 dKd=torch.bmm(fl(Vn), fl(dSn).transpose(-1, -2)).view(n_g, B, H, C, K),
                 dc=dc)
-            for out, x in zip(grads, g5):
-                if out is not None:
-                    out[sl] = x
+            if group >= N:  # one group: its gradients are the result (no copy)
+                grads = [x if w else None for x, w in zip(g5, want)]
+            else:
+                for out, x in zip(grads, g5):
+                    if out is not None:
+                        out[sl] = x
             del L, g5, dSb, dR
         dS0 = dS.view(B, H, K, V) if ctx.needs_input_grad[6] else None
         return (None, *grads, dS0, *([None] * len(masks)))

@@ -1,13 +1,14 @@
-"""Inverse of a batch of unit lower-triangular matrices with batched matmuls only (the UT transform's T).
+"""Inverse of a batch of unit lower-triangular matrices (the UT transform's T), for many small systems at once.
 
-(I + A)^-1 for strictly-lower A [..., C, C], by recursive block inversion (bottom-up, log2 C levels):
+(I + A)^-1 for strictly-lower A [..., C, C] (C a power of two), by recursive block inversion (bottom-up):
     [[L11, 0], [L21, L22]]^-1 = [[L11^-1, 0], [-L22^-1 L21 L11^-1, L22^-1]]
-starting from 1 x 1 diagonal blocks (inverse 1). Each level is two batched matmuls over all blocks of
-that size, so any device works without a triangular-solve kernel; on CPU this is much faster
-than ``torch.linalg.solve_triangular`` for many small systems. C that is not a power of two falls back to
-``solve_triangular``.
+The BASE x BASE diagonal blocks are inverted by one batched triangular solve (for tiny blocks, a batched matmul
+costs more in overhead than in arithmetic), then each level doubles the block size with two batched matmuls over
+all blocks of that size, written into one output (no concatenations). On CPU at C = 64 this takes about 60 % of
+the time of ``torch.linalg.solve_triangular`` on the whole matrices, and about 60 % of the time of recursing
+from 1 x 1 blocks. C that is not a power of two (or below BASE) uses ``solve_triangular`` directly.
 
-Backward (hand-written, so autograd keeps only the result, not the log2 C levels of blocks): with
+Backward (hand-written, so autograd keeps only the result, not the levels of blocks): with
 X = (I + A)^-1, dX = -X dA X, hence dL/dA = -X^T (dL/dX) X^T, kept on the strict lower triangle (the only part
 of A that is read).
 """
@@ -18,27 +19,35 @@ import torch
 from torch import Tensor
 
 
+BASE = 16  # diagonal blocks solved directly
+
+
+def _solve(A: Tensor) -> Tensor:
+    C = A.shape[-1]
+    eye = torch.eye(C, dtype=A.dtype, device=A.device).expand(A.shape)
+    return torch.linalg.solve_triangular(A, eye, upper=False, unitriangular=True)  # reads the strict lower part
+
+
+def _blocks(x: Tensor, size: int) -> Tensor:
+    """The size x size diagonal blocks of x [..., C, C] as a view [..., C // size, size, size]."""
+    nb = x.shape[-1] // size
+    return torch.diagonal(x.view(*x.shape[:-2], nb, size, nb, size), dim1=-4, dim2=-2).movedim(-1, -3)
+
+
 def _block_inverse(A: Tensor) -> Tensor:
     C = A.shape[-1]
-    lead = A.shape[:-2]
-    if C & (C - 1):
-        eye = torch.eye(C, dtype=A.dtype, device=A.device)
-        return torch.linalg.solve_triangular(A, eye.expand(*lead, C, C), upper=False, unitriangular=True)
-    inv = torch.ones(*lead, C, 1, 1, dtype=A.dtype, device=A.device)  # inverses of the 1 x 1 diagonal blocks
-    s = 1
+    if C & (C - 1) or C <= BASE:
+        return _solve(A)
+    A = A.contiguous()
+    X = torch.zeros_like(A)  # the upper triangle stays zero
+    _blocks(X, BASE).copy_(_solve(_blocks(A, BASE)))
+    s = BASE
     while s < C:
-        nb = C // (2 * s)
-        # the 2s x 2s diagonal blocks of A: [..., nb, 2s, 2s]
-        blocks = torch.diagonal(A.reshape(*lead, nb, 2 * s, nb, 2 * s), dim1=-4, dim2=-2).movedim(-1, -3)
-        L21 = blocks[..., s:, :s]
-        pair = inv.reshape(*lead, nb, 2, s, s)
-        inv11, inv22 = pair[..., 0, :, :], pair[..., 1, :, :]
-        X21 = -(inv22 @ L21) @ inv11
-        top = torch.cat([inv11, torch.zeros_like(inv11)], dim=-1)
-        bottom = torch.cat([X21, inv22], dim=-1)
-        inv = torch.cat([top, bottom], dim=-2)  # [..., nb, 2s, 2s]
+        XX, AA = _blocks(X, 2 * s), _blocks(A, 2 * s)
+        # lower-left block of each 2s x 2s diagonal block: -L22^-1 L21 L11^-1
+        XX[..., s:, :s] = -(XX[..., s:, s:] @ AA[..., s:, :s]) @ XX[..., :s, :s]
         s *= 2
-    return inv.reshape(*lead, C, C)
+    return X
 
 
 class _UnitLowerInverse(torch.autograd.Function):
