@@ -167,8 +167,7 @@ def _chunk_local(qc, kc, vc, gc, bc, masks, inv=None) -> dict[str, Tensor]:
     valid = causal if same is None else (same & causal)
     # exp only of the valid differences (those above the diagonal can overflow), zero elsewhere; two selects
     # are cheaper than a masked fill with -inf (exp is slow on -inf and other underflowing inputs)
-    diff = G.unsqueeze(-1) - G.unsqueeze(-2)
-    D = torch.where(valid, torch.exp(torch.where(valid, diff, 0.0)), 0.0)  # [G, B, H, C, C]
+    D = torch.where(valid, torch.where(valid, G.unsqueeze(-1) - G.unsqueeze(-2), 0.0).exp_(), 0.0)  # [G, B, H, C, C]
     kk = kc @ kc.transpose(-1, -2)
     if inv is None:
         # A = beta_i (k_i . k_j) D_ij; only its strict lower triangle is read by the inverse (no masking needed)
