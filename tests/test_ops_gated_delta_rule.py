@@ -238,14 +238,16 @@ def test_short_sequences(T):
 
 @pytest.mark.parametrize("gated", [True, False])
 @pytest.mark.parametrize("group_elements", [1, 1 << 24])  # one chunk per group, and all chunks in one group
-def test_memory_lean_backward_equals_plain_graph_fp64(gated, group_elements, monkeypatch):
+@pytest.mark.parametrize("K,V", [(6, 5), (32, 32)])  # small heads recompute P and K K^T; K V >= 4 C^2 keeps them
+def test_memory_lean_backward_equals_plain_graph_fp64(gated, group_elements, K, V, monkeypatch):
     """The hand-written, recomputing backward (default) against autograd through every intermediate."""
     from lanav.ops import gated_delta_rule as gdr
     monkeypatch.setattr(gdr, "GROUP_ELEMENTS", group_elements)
-    q, k, v, g, beta, h0, es = make(B=3, T=53, H=2, K=6, V=5, seed=21, p_start=0.1, gated=gated, strong=True)
+    assert gdr._kept_names(16, K, V) == (("X", "P", "kk") if K * V >= 4 * 16 * 16 else ("X",))
+    q, k, v, g, beta, h0, es = make(B=3, T=53, H=2, K=K, V=V, seed=21, p_start=0.1, gated=gated, strong=True)
     gen = torch.Generator().manual_seed(4)
-    w_o = torch.randn(3, 53, 2, 5, generator=gen, dtype=torch.float64)
-    w_s = torch.randn(3, 2, 6, 5, generator=gen, dtype=torch.float64)
+    w_o = torch.randn(3, 53, 2, V, generator=gen, dtype=torch.float64)
+    w_s = torch.randn(3, 2, K, V, generator=gen, dtype=torch.float64)
     names = "q k v g beta h0".split()
 
     def grads(lean, starts, with_state=True):

@@ -151,14 +151,21 @@ def _group_size(N: int, per_chunk: int) -> int:
     return max(1, min(N, GROUP_ELEMENTS // max(per_chunk, 1)))
 
 
-def _chunk_local(qc, kc, vc, gc, bc, masks, inv=None) -> dict[str, Tensor]:
+def _kept_names(C: int, K: int, V: int) -> tuple[str, ...]:
+    """The C x C matrices of every chunk the lean forward keeps for its backward: always the UT inverse X; also
+    P = (Q K^T) * D and K K^T (then the backward computes no Q K^T or K K^T) where those two are at most half the
+    size of the K x V state the forward keeps per chunk anyway (K = V = 128 at C = 64: yes; small heads: no)."""
+    return ("X", "P", "kk") if 4 * C * C <= K * V else ("X",)
+
+
+def _chunk_local(qc, kc, vc, gc, bc, masks, kept: dict[str, Tensor] | None = None) -> dict[str, Tensor]:
     """Everything of a run of chunks that does not need the entering state, for G chunks at once.
 
     qc (scaled), kc [G, B, H, C, K]; vc [G, B, H, C, V]; gc, bc [G, B, H, C]; masks () or (same [G, B, 1, C, C],
-    first, last [G, B, 1, C], carry [G, B, 1]); ``inv`` the UT inverse if already known (the backward).
+    first, last [G, B, 1, C], carry [G, B, 1]); ``kept`` a dict with some of X, P, kk if already known (backward).
     Returns a dict (see the module docstring): X = (I + A)^-1 [.., C, C], P [.., C, C], Kb = beta exp(G) f K,
     Vb = beta V, Qg = Q exp(G) f, Kd = K exp(G_last - G) l [.., C, K or V], c [G, B, H, 1], and the
-    intermediates the hand-written backward reads: G, D, kk, QK, eG_f, a = beta exp(G) f, kd_w = exp(G_last - G) l.
+    intermediates the hand-written backward reads: G, D, kk = K K^T, eG_f, a = beta exp(G) f, kd_w = exp(G_last - G) l.
     """
     C = kc.shape[-2]
     same, first, last, carry_seg = masks if masks else (None, None, None, None)
@@ -168,10 +175,15 @@ def _chunk_local(qc, kc, vc, gc, bc, masks, inv=None) -> dict[str, Tensor]:
     # exp only of the valid differences (those above the diagonal can overflow), zero elsewhere; two selects
     # are cheaper than a masked fill with -inf (exp is slow on -inf and other underflowing inputs)
     D = torch.where(valid, torch.where(valid, G.unsqueeze(-1) - G.unsqueeze(-2), 0.0).exp_(), 0.0)  # [G, B, H, C, C]
-    kk = kc @ kc.transpose(-1, -2)
+    kept = kept or {}
+    inv, P, kk = kept.get("X"), kept.get("P"), kept.get("kk")
+    if kk is None:
+        kk = kc @ kc.transpose(-1, -2)
     if inv is None:
         # A = beta_i (k_i . k_j) D_ij; only its strict lower triangle is read by the inverse (no masking needed)
         inv = unit_lower_inverse(kk * D * bc.unsqueeze(-1))
+    if P is None:
+        P = (qc @ kc.transpose(-1, -2)) * D
     eG = torch.exp(G)
     eG_f = eG if first is None else eG * first
     a = bc * eG_f
@@ -182,9 +194,8 @@ def _chunk_local(qc, kc, vc, gc, bc, masks, inv=None) -> dict[str, Tensor]:
     c = torch.exp(G_last)  # [G, B, H, 1]
     if carry_seg is not None:
         c = c * carry_seg.unsqueeze(-1)
-    QK = qc @ kc.transpose(-1, -2)
-    return dict(X=inv, P=QK * D, Kb=kc * a.unsqueeze(-1), Vb=vc * bc.unsqueeze(-1), Qg=qc * eG_f.unsqueeze(-1),
-                Kd=kc * kd_w.unsqueeze(-1), c=c, G=G, D=D, kk=kk, QK=QK, eG_f=eG_f, a=a, kd_w=kd_w)
+    return dict(X=inv, P=P, Kb=kc * a.unsqueeze(-1), Vb=vc * bc.unsqueeze(-1), Qg=qc * eG_f.unsqueeze(-1),
+                Kd=kc * kd_w.unsqueeze(-1), c=c, G=G, D=D, kk=kk, eG_f=eG_f, a=a, kd_w=kd_w)
 
 
 def _heads(x: Tensor) -> Tensor:
@@ -230,36 +241,38 @@ def _scan(L: dict[str, Tensor], S: Tensor, out: tuple[Tensor, Tensor, Tensor] | 
     return o.view(n_g, B, H, C, V), St.view(n_g, B, H, K, V), S.view(B, H, K, V), Vn.view(n_g, B, H, C, V)
 
 
-def _chunk_groups(qc, kc, vc, gc, bc, S, masks, group, keep=False):
+def _chunk_groups(qc, kc, vc, gc, bc, S, masks, group, keep: tuple[str, ...] = ()):
     """The chunked recurrence over all N chunks, ``group`` chunks' local parts at a time. Returns o [N, B, H, C, V],
-    the entering states [N, B, H, K, V], the final state [B, H, K, V] and (``keep``, without autograd only) the UT
-    inverses [N, B, H, C, C] and V' [N, B, H, C, V] for the lean backward.
+    the entering states [N, B, H, K, V], the final state [B, H, K, V] and (``keep`` names, without autograd only)
+    V' [N, B, H, C, V] and a dict of those C x C matrices [N, B, H, C, C] (:func:`_kept_names`) for the lean
+    backward.
     Under autograd the groups' results are concatenated; without it (the lean Function's forward) they are
     written into preallocated outputs, so no second copy of o and the states exists at the peak."""
-    N, C, V, K = qc.shape[0], qc.shape[-2], vc.shape[-1], kc.shape[-1]
+    N, C, V = qc.shape[0], qc.shape[-2], vc.shape[-1]
     fill = not torch.is_grad_enabled()
     if fill:
         o_all = qc.new_empty(*qc.shape[:-1], V)
         st_all = qc.new_empty(N, *S.shape)
         vn_all = qc.new_empty(*qc.shape[:-1], V)
-        inv_all = qc.new_empty(*qc.shape[:-1], C) if keep and group < N else None
-    outs, states, inv = [], [], None
+        kept = {n: qc.new_empty(*qc.shape[:-1], C) for n in keep} if group < N else {}
+    outs, states = [], []
     for a in range(0, N, group):
         sl = slice(a, min(a + group, N))
         L = _chunk_local(qc[sl], kc[sl], vc[sl], gc[sl], bc[sl], tuple(m[sl] for m in masks))
         if fill:
             _, _, S, _ = _scan(L, S, out=(o_all[sl], st_all[sl], vn_all[sl]))
-            if inv_all is not None:
-                inv_all[sl] = L["X"]
-            else:
-                inv = L["X"]  # one group: its inverses are the whole result
+            for n in keep:
+                if group < N:
+                    kept[n][sl] = L[n]
+                else:  # one group: its matrices are the whole result
+                    kept[n] = L[n]
         else:
             o, St, S, _ = _scan(L, S)
             outs.append(o)
             states.append(St)
         del L
     if fill:
-        return o_all, st_all, S, ((inv if inv_all is None else inv_all, vn_all) if keep else None)
+        return o_all, st_all, S, ((vn_all, kept) if keep else None)
     return torch.cat(outs), torch.cat(states), S, None
 
 
@@ -321,15 +334,17 @@ class _LeanChunk(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, group, qc, kc, vc, gc, bc, S0, *masks):
-        o, states, S, (inv, vn) = _chunk_groups(qc, kc, vc, gc, bc, S0, masks, group, keep=True)
-        ctx.group = group
-        ctx.save_for_backward(qc, kc, vc, gc, bc, states, inv, vn, *masks)
+        names = _kept_names(qc.shape[-2], qc.shape[-1], vc.shape[-1])
+        o, states, S, (vn, kept) = _chunk_groups(qc, kc, vc, gc, bc, S0, masks, group, keep=names)
+        ctx.group, ctx.kept = group, names
+        ctx.save_for_backward(qc, kc, vc, gc, bc, states, vn, *(kept[n] for n in names), *masks)
         return o, S
 
     @staticmethod
     @torch.autograd.function.once_differentiable
     def backward(ctx, dO, dS):
-        qc, kc, vc, gc, bc, states, inv, vn, *masks = ctx.saved_tensors
+        qc, kc, vc, gc, bc, states, vn, *rest = ctx.saved_tensors
+        kept, masks = dict(zip(ctx.kept, rest[:len(ctx.kept)])), rest[len(ctx.kept):]
         N, group = qc.shape[0], ctx.group
         B, H, C, K, V = qc.shape[1], qc.shape[2], qc.shape[3], qc.shape[4], vc.shape[-1]
         # dO arrives as the (permuted) gradient of the [B, T, H, V] output: one copy to chunk-major, else every
@@ -343,7 +358,7 @@ class _LeanChunk(torch.autograd.Function):
         for a in reversed(range(0, N, group)):
             sl = slice(a, min(a + group, N))
             ms = tuple(m[sl] for m in masks)
-            L = _chunk_local(qc[sl], kc[sl], vc[sl], gc[sl], bc[sl], ms, inv=inv[sl])
+            L = _chunk_local(qc[sl], kc[sl], vc[sl], gc[sl], bc[sl], ms, kept={n: x[sl] for n, x in kept.items()})
             St, Vn, dOg = states[sl], vn[sl], dO[sl]
             n_g = St.shape[0]
             Kb, X, Kd = (_heads(L[x]) for x in ("Kb", "X", "Kd"))
