@@ -77,6 +77,8 @@ def check_action(action) -> int:
 def check_actions(actions, num_envs: int) -> np.ndarray:
     """int64 [num_envs] actions, validated (ValueError naming the bad entries)."""
     a = np.asarray(actions)
+    if a.dtype == np.int64 and a.shape == (num_envs,) and num_envs and 0 <= a.min() and a.max() < NUM_ACTIONS:
+        return a.copy()   # the common case, checked with two reductions (a copy: callers may reuse theirs)
     if a.shape != (num_envs,):
         raise ValueError(f"actions must have shape ({num_envs},), got {a.shape}")
     if a.dtype.kind not in "iu":

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from lanav.sim.types import Episode
@@ -157,5 +158,35 @@ def soft_spl_batch(d: np.ndarray, d0: np.ndarray, path_length: np.ndarray) -> np
     return np.where((d0 > 0) & np.isfinite(d), v, 0.0)
 
 
-__all__ = ["RewardConfig", "EpisodeMetrics", "goal_targets", "spl", "soft_spl", "update_batch",
+# ----------------------------------------------------------------------------- scalar kernels
+# The vector env's one-call step (lanav.sim.vector_env) updates every env's metrics in a numba loop
+# with these. Each repeats its numpy counterpart's float operations in the same order (no fastmath,
+# so no contraction into FMAs), so both give bit-identical results.
+@nb.njit(cache=True)
+def reward_one(d_prev, d, collided, success, slack, collision, distance_scale, success_reward):
+    """The reward of one running env's step (as :func:`update_batch`, before the float32 cast)."""
+    shaping = d_prev - d if (math.isfinite(d_prev) and math.isfinite(d)) else 0.0
+    return slack + collision * (1.0 if collided else 0.0) + distance_scale * shaping + success_reward * success
+
+
+@nb.njit(cache=True)
+def spl_one(success, d0, path_length):
+    """:func:`spl_batch` of one env."""
+    denom = d0 if d0 >= path_length else path_length
+    return success * (d0 / denom if denom > 0 else 1.0)
+
+
+@nb.njit(cache=True)
+def soft_spl_one(d, d0, path_length):
+    """:func:`soft_spl_batch` of one env."""
+    if not (d0 > 0 and math.isfinite(d)):
+        return 0.0
+    soft = 1.0 - d / d0
+    if not soft > 0.0:
+        soft = 0.0
+    denom = d0 if d0 >= path_length else path_length
+    return soft * d0 / denom
+
+
+__all__ = ["RewardConfig", "reward_one", "spl_one", "soft_spl_one", "EpisodeMetrics", "goal_targets", "spl", "soft_spl", "update_batch",
            "spl_batch", "soft_spl_batch"]

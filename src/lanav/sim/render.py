@@ -149,11 +149,18 @@ class _TableSet:
         self._keys: dict[int, int] = {}
         self._tables: list[CameraTable] = []
         self.arrays: tuple = ()
+        self._sorted_keys = np.zeros(0, np.int64)    # known keys, sorted, and their table indices
+        self._sorted_idx = np.zeros(0, np.int64)
 
     def indices(self, tilts: np.ndarray) -> np.ndarray:
         """int64 [N] table index of each tilt (radians), building tables for new tilts."""
         # keyed in micro-radians: tilts come from a few discrete look_up/look_down steps
         keys = np.rint(np.asarray(tilts, np.float64) * 1e6).astype(np.int64)
+        if len(self._sorted_keys):
+            # every key known (the usual case): a sorted lookup, no np.unique
+            pos = np.minimum(np.searchsorted(self._sorted_keys, keys), len(self._sorted_keys) - 1)
+            if np.array_equal(self._sorted_keys[pos], keys):
+                return self._sorted_idx[pos]
         uniq, inv = np.unique(keys, return_inverse=True)
         rebuild = False
         idx = np.empty(len(uniq), np.int64)
@@ -167,6 +174,9 @@ class _TableSet:
             idx[u] = t
         if rebuild or not self.arrays:
             self._concat()
+            order = sorted(self._keys)
+            self._sorted_keys = np.array(order, np.int64)
+            self._sorted_idx = np.array([self._keys[k] for k in order], np.int64)
         return idx[inv.reshape(-1)]
 
     def _concat(self) -> None:
@@ -235,7 +245,8 @@ class HomeAtlas:
     Per home h: ``off[h]`` start in the cell arrays, ``nz[h]``, ``nx[h]``, ``cell[h]`` size (m),
     ``wall_h[h]``, ``pal_off[h]`` start in the palette arrays. Cell arrays (flat, row-major per home):
     ``kind`` uint8, ``top``/``bottom`` float32, ``mat``/``floor_mat`` int32 (global palette indices),
-    ``nav`` uint8. Palette: ``rgb1``/``rgb2`` float32 [P, 3] in 0..255, ``pattern`` uint8 [P].
+    ``nav`` uint8 (``nav_bool``: the same memory as bool), ``obj`` int32 (``Home.object_index``, for the
+    vector env's distance-to-goal kernel). Palette: ``rgb1``/``rgb2`` float32 [P, 3] in 0..255, ``pattern`` uint8 [P].
     """
 
     def __init__(self) -> None:
@@ -255,6 +266,7 @@ class HomeAtlas:
         self.mat = np.zeros(0, np.int32)
         self.floor_mat = np.zeros(0, np.int32)
         self.nav = np.zeros(0, np.uint8)
+        self.obj = np.zeros(0, np.int32)
         self.rgb1 = np.zeros((0, 3), np.float32)
         self.rgb2 = np.zeros((0, 3), np.float32)
         self.rgb1u = np.zeros((0, 3), np.uint8)
@@ -263,6 +275,10 @@ class HomeAtlas:
 
     def __len__(self) -> int:
         return len(self.homes)
+
+    @property
+    def nav_bool(self) -> np.ndarray:
+        return self.nav.view(np.bool_)
 
     def index(self, home: Home) -> int:
         h = self._ids.get(id(home))
@@ -301,7 +317,7 @@ class HomeAtlas:
                              f"pattern {pat.shape} must all have {m} materials")
         n, p = self._n, self._p
         c = nz * nx
-        for name in ("kind", "top", "bottom", "mat", "floor_mat", "nav"):
+        for name in ("kind", "top", "bottom", "mat", "floor_mat", "nav", "obj"):
             setattr(self, name, self._grow(getattr(self, name), n + c))
         for name in ("rgb1", "rgb2", "rgb1u", "rgb2u", "pattern"):
             setattr(self, name, self._grow(getattr(self, name), p + m))
@@ -311,6 +327,7 @@ class HomeAtlas:
         self.mat[n:n + c] = np.asarray(home.material, np.int32).reshape(-1) + p
         self.floor_mat[n:n + c] = floor_materials(home).reshape(-1) + p
         self.nav[n:n + c] = np.asarray(home.navigable, np.uint8).reshape(-1)
+        self.obj[n:n + c] = np.asarray(home.object_index, np.int32).reshape(-1)
         self.rgb1[p:p + m] = np.clip(pal, 0.0, 1.0) * 255.0
         self.rgb2[p:p + m] = np.clip(sec, 0.0, 1.0) * 255.0
         self.rgb1u[p:p + m] = np.rint(self.rgb1[p:p + m]).astype(np.uint8)
@@ -364,6 +381,17 @@ def _render_env(n, P, kind, top, bottom, mat, floor_mat, rgb1, rgb2, rgb1u, rgb2
                 fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, pix_tfloor, pix_floor_s16, pix_ceil_rgb, max_fans, rgb, depth,
                 want_depth, mask, active, ceil_rgb, void_rgb, shade_k, period):
     """All fans of env n (see :func:`render_flat`)."""
+    # Constant-colour spans (plain faces, the ceiling) drawn without floating pixels in the way are
+    # recorded during a fan's march and filled after it: the fill loops then run with few live
+    # values (the march keeps dozens, which spills the pixel loop's registers to the stack) and
+    # most of a frame's pixels are such spans. span_k0/k1: the fan's pixel range; span_rgb: the
+    # colour packed r | g << 8 | b << 16, or -1 for the precomputed ceiling colours; span_t: the
+    # face's horizontal distance (depth).
+    cap = 4 * (home_nz[env_home[n]] + home_nx[env_home[n]]) + 16
+    span_k0 = np.empty(cap, np.int64)
+    span_k1 = np.empty(cap, np.int64)
+    span_rgb = np.empty(cap, np.int64)
+    span_t = np.empty(cap, np.float64)
     for f in range(max_fans):
         tb = env_table[n]
         f0 = tab_fan_off[tb]
@@ -434,6 +462,7 @@ def _render_env(n, P, kind, top, bottom, mat, floor_mat, rgb1, rgb2, rgb1u, rgb2
             tdz = 1e30
         t_in = 0.0
         side = 0         # 0: entered through an x boundary (face normal along x), 1: through a z boundary
+        ns = 0           # spans recorded for the fill after the march
         for _ in range(4 * (nz + nx) + 8):
             # what is in this cell: 0 nothing (floor), 1 a solid, 2 the void
             event = 2
@@ -512,6 +541,23 @@ def _render_env(n, P, kind, top, bottom, mat, floor_mat, rgb1, rgb2, rgb1u, rgb2
                             c_r = b_r if sel else a_r
                             c_g = b_g if sel else a_g
                             c_b = b_b if sel else a_b
+                            if not floating:
+                                # recorded, filled after the march
+                                L = lo                        # first pixel with te > te_face_hi
+                                R = hi
+                                while L < R:
+                                    mid = (L + R) >> 1
+                                    if pix_te[mid] <= te_face_hi:
+                                        L = mid + 1
+                                    else:
+                                        R = mid
+                                if L > lo:
+                                    span_k0[ns] = lo
+                                    span_k1[ns] = L
+                                    span_rgb[ns] = np.int64(c_r) | (np.int64(c_g) << 8) | (np.int64(c_b) << 16)
+                                    span_t[ns] = tin
+                                    ns += 1
+                                    lo = L
                             dfac = tin
                             while lo < hi and pix_te[lo] <= te_face_hi:
                                 if not (floating and mask[n, lo - base] != 0):
@@ -620,6 +666,22 @@ def _render_env(n, P, kind, top, bottom, mat, floor_mat, rgb1, rgb2, rgb1u, rgb2
                 if full:
                     # a full-height solid or the void: the ceiling down to here, the void between
                     te_end = ceil_h / tin
+                    if not floating:
+                        L = lo                                # first pixel with te > te_end
+                        R = hi
+                        while L < R:
+                            mid = (L + R) >> 1
+                            if pix_te[mid] <= te_end:
+                                L = mid + 1
+                            else:
+                                R = mid
+                        if L < hi:
+                            span_k0[ns] = L
+                            span_k1[ns] = hi
+                            span_rgb[ns] = -1
+                            span_t[ns] = ceil_h
+                            ns += 1
+                            hi = L
                     while hi > lo and pix_te[hi - 1] > te_end:
                         k = hi - 1
                         if not (floating and mask[n, k - base] != 0):
@@ -644,6 +706,35 @@ def _render_env(n, P, kind, top, bottom, mat, floor_mat, rgb1, rgb2, rgb1u, rgb2
             else:
                 i += si
                 tmz += tdz
+        # the recorded spans
+        for q in range(ns):
+            a = span_k0[q]
+            b = span_k1[q]
+            cc = span_rgb[q]
+            if cc >= 0:
+                c_r = np.uint8(cc & 255)
+                c_g = np.uint8((cc >> 8) & 255)
+                c_b = np.uint8(cc >> 16)
+                for k in range(a, b):
+                    q3 = (nP + pix[k]) * 3
+                    rgb[q3] = c_r
+                    rgb[q3 + 1] = c_g
+                    rgb[q3 + 2] = c_b
+                if want_depth:
+                    tq = span_t[q]
+                    for k in range(a, b):
+                        depth[nP + pix[k]] = tq * pix_inv_hn[k]
+            else:
+                for k in range(a, b):
+                    q3 = (nP + pix[k]) * 3
+                    k3 = 3 * k
+                    rgb[q3] = pix_ceil_rgb[k3]
+                    rgb[q3 + 1] = pix_ceil_rgb[k3 + 1]
+                    rgb[q3 + 2] = pix_ceil_rgb[k3 + 2]
+                if want_depth:
+                    tq = span_t[q]
+                    for k in range(a, b):
+                        depth[nP + pix[k]] = tq * pix_inv_te[k] * pix_inv_hn[k]
         # pixels left between the fronts (the void; normally none)
         for k in range(lo, hi):
             if not (floating and mask[n, k - base] != 0):
@@ -728,6 +819,11 @@ class Renderer:
         n = int(len(x))
         tab = self.tables.indices(np.asarray(tilt, np.float64))
         rgb, depth, filled = self._buffers(n)
+        if copy:
+            # render straight into fresh arrays (every pixel is written) instead of copying reused ones
+            rgb = np.empty_like(rgb)
+            if cfg.depth:
+                depth = np.empty_like(depth)
         if active is None:
             active = np.ones(n, np.bool_)
         a = self.atlas
@@ -742,11 +838,8 @@ class Renderer:
                     depth, bool(cfg.depth), filled, np.asarray(active, np.bool_), self._ceil, self._void,
                     SHADE_PER_M, PATTERN_PERIOD)
         out = rgb.reshape(n, cfg.height, cfg.width, 3)
-        if copy:
-            out = out.copy()
         if cfg.depth:
-            d = depth.reshape(n, cfg.height, cfg.width)
-            return out, (d.copy() if copy else d)
+            return out, depth.reshape(n, cfg.height, cfg.width)
         return out
 
     def render(self, homes, states):

@@ -48,9 +48,11 @@ from __future__ import annotations
 
 import math
 import string
+from collections import OrderedDict
 from typing import Any
 
 import gymnasium as gym
+import numba as nb
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
@@ -58,8 +60,8 @@ from gymnasium.vector.utils import batch_space
 
 from lanav.sim import experts as experts_mod
 from lanav.sim import geodesic
-from lanav.sim.agent import AgentState, check_actions, heading_from_quaternion, is_free, step_agents_flat
-from lanav.sim.metrics import (RewardConfig, goal_targets, soft_spl_batch, spl_batch, update_batch)
+from lanav.sim.agent import _step_one, AgentState, check_actions, heading_from_quaternion, is_free
+from lanav.sim.metrics import RewardConfig, goal_targets, reward_one, soft_spl_one, spl_one
 from lanav.sim.render import Renderer
 from lanav.sim.types import NUM_ACTIONS, STOP, Episode, Home, SimConfig
 
@@ -94,17 +96,147 @@ def _idle_episode() -> Episode:
                    object_category="", goals=[], geodesic_distance=0.0, euclidean_distance=0.0)
 
 
-def _field_sampler(home: Home, field: np.ndarray):
-    """The kernel arguments (before x, z) of ``geodesic.sample_field(home, field, .)``, so that the
-    per-step distance to goal skips the per-call checks and conversions; None where the home's
-    arrays are converted copies (then ``sample_field`` is called, which sees in-place edits)."""
-    if field.shape != home.cells.shape:
-        return None
-    nav, cells, obj, _, _ = geodesic._home_arrays(home)
-    if home.__dict__.get("_geodesic_arrays") is None:
-        return None
-    f, targets = geodesic._field_arrays(field)
-    return (nav, cells, obj, f, targets, float(home.cell_size))
+# ----------------------------------------------------------------------------- goal fields
+FIELD_CACHE_BYTES = 256 << 20    # the goal fields kept for resets (a home's field: nz*nx float32, ~40-100 kB)
+
+
+class _GoalFieldCache:
+    """Goal distance fields by (home, goal view points), least recently used first out once their
+    bytes exceed ``max_bytes``. A field is a deterministic function of its home and targets, so an
+    episode reset whose (home, goal category) was seen before costs a lookup instead of a Dijkstra
+    (~2 ms); fields come from :func:`lanav.sim.experts.goal_field`, so the experts share them while
+    they are in its (smaller, count-bounded) cache too. Entries keep their home alive, so the
+    ``id(home)`` in the key cannot be reused by another home."""
+
+    def __init__(self, max_bytes: int = FIELD_CACHE_BYTES):
+        self.max_bytes = int(max_bytes)
+        self.bytes = 0
+        self._d: "OrderedDict[tuple, tuple]" = OrderedDict()
+
+    def __len__(self) -> int:
+        return len(self._d)
+
+    def get(self, home: Home, ep: Episode, targets: np.ndarray):
+        key = (id(home), home.home_id, targets.tobytes())
+        hit = self._d.get(key)
+        if hit is not None:
+            self._d.move_to_end(key)
+            return hit[1]
+        field = experts_mod.goal_field(home, ep)
+        size = int(field.nbytes) + int(field.targets.nbytes)
+        self._d[key] = (home, field, size)
+        self.bytes += size
+        while self.bytes > self.max_bytes and len(self._d) > 1:
+            _, (_, _, sz) = self._d.popitem(last=False)
+            self.bytes -= sz
+        return field
+
+
+GOAL_FIELDS = _GoalFieldCache()
+
+
+class _FieldSlots:
+    """Every env's goal field and targets packed for the one-call step kernel: env i's field is
+    ``flat[off[i]:off[i] + nz*nx]`` (row-major, float32) and its targets ``targets[i, :count[i]]``.
+    Capacities grow (by doubling) with the largest home / target list seen."""
+
+    def __init__(self, n: int):
+        self.n = n
+        self.cap = 0
+        self.flat = np.zeros(0, np.float32)
+        self.off = np.zeros(n, np.int64)
+        self.targets = np.zeros((n, 1, 2), np.float64)
+        self.count = np.zeros(n, np.int64)
+
+    def set(self, i: int, field: np.ndarray, targets: np.ndarray) -> None:
+        c = int(field.size)
+        if c > self.cap:
+            cap = max(c, 2 * self.cap)
+            flat = np.zeros(self.n * cap, np.float32)
+            for k in range(self.n):
+                flat[k * cap:k * cap + self.cap] = self.flat[k * self.cap:(k + 1) * self.cap]
+            self.flat, self.cap = flat, cap
+            self.off = np.arange(self.n, dtype=np.int64) * cap
+        o = int(self.off[i])
+        self.flat[o:o + c] = np.asarray(field, np.float32).reshape(-1)
+        k = int(targets.shape[0])
+        if k > self.targets.shape[1]:
+            t = np.zeros((self.n, max(k, 2 * self.targets.shape[1]), 2), np.float64)
+            t[:, :self.targets.shape[1]] = self.targets
+            self.targets = t
+        self.targets[i, :k] = targets
+        self.count[i] = k
+
+
+# ----------------------------------------------------------------------------- the step kernel
+@nb.njit(cache=True)
+def _step_kernel(nav, navb, kind, obj, home_off, home_nz, home_nx, home_cell, env_home, x, z, heading, tilt, actions,
+                 forward_step, turn, tilt_step, max_tilt, sliding, running, f_flat, f_off, f_targets, f_count,
+                 exact_radius, d, d0, path_length, collisions, num_steps, prev_action, success_distance, max_steps,
+                 slack, collision_reward, distance_scale, success_reward, reward, terminated, truncated, final,
+                 collided, i_success, i_spl, i_soft, i_dist, i_coll, i_steps, i_path, i_d0):
+    """Physics, distance to goal, metrics, reward and episode ends of all N envs in one call.
+
+    Per running env (bool running [N]): :func:`lanav.sim.agent._step_one` on the packed navigable
+    grid (``nav`` uint8 / ``navb`` its bool view), then the geodesic distance
+    (:func:`lanav.sim.geodesic._sample` on the env's packed field, see :class:`_FieldSlots`), then
+    the metric and reward updates of :func:`lanav.sim.metrics.update_batch`, ``spl_batch`` and
+    ``soft_spl_batch``, operation for operation. Writes the state arrays [N] in place and the
+    outputs reward float32 [N], terminated/truncated/final/collided bool [N] and the info float64
+    [N] arrays (valid where final, 0 elsewhere; all outputs must arrive zeroed)."""
+    for k in range(x.shape[0]):
+        if not running[k]:
+            # update_batch's reward times 0 (its sign too: -0.0 under a negative slack)
+            reward[k] = np.float32(reward_one(d[k], d[k], False, 0.0, slack, collision_reward, distance_scale,
+                                              success_reward) * 0.0)
+            continue
+        h = env_home[k]
+        off = home_off[h]
+        nz = home_nz[h]
+        nx = home_nx[h]
+        cell = home_cell[h]
+        a = actions[k]
+        x0 = x[k]
+        z0 = z[k]
+        nxp, nzp, hd, tl, col = _step_one(nav, off, nz, nx, cell, x0, z0, heading[k], tilt[k], a, forward_step,
+                                          turn, tilt_step, max_tilt, sliding)
+        x[k] = nxp
+        z[k] = nzp
+        heading[k] = hd
+        tilt[k] = tl
+        mv = math.sqrt((nxp - x0) ** 2 + (nzp - z0) ** 2)
+        collided[k] = col
+        # distance to goal: the same kernel and arrays geodesic.sample_field uses, packed
+        c = nz * nx
+        fo = f_off[k]
+        dist = geodesic._sample(navb[off:off + c].reshape((nz, nx)), kind[off:off + c].reshape((nz, nx)),
+                                obj[off:off + c].reshape((nz, nx)), f_flat[fo:fo + c].reshape((nz, nx)),
+                                f_targets[k, :f_count[k]], cell, nxp, nzp, exact_radius)
+        d_prev = d[k]
+        d[k] = dist
+        # metrics (update_batch)
+        num_steps[k] += 1
+        path_length[k] += mv
+        if col:
+            collisions[k] += 1
+        stop = a == STOP
+        success = 1.0 if (stop and dist < success_distance) else 0.0
+        reward[k] = np.float32(reward_one(d_prev, dist, col, success, slack, collision_reward, distance_scale,
+                                          success_reward))
+        prev_action[k] = a
+        trunc = (not stop) and num_steps[k] >= max_steps
+        terminated[k] = stop
+        truncated[k] = trunc
+        if stop or trunc:
+            final[k] = True
+            i_success[k] = success
+            i_spl[k] = spl_one(success, d0[k], path_length[k])
+            i_soft[k] = soft_spl_one(dist, d0[k], path_length[k])
+            i_dist[k] = dist
+            i_coll[k] = collisions[k]
+            i_steps[k] = num_steps[k]
+            i_path[k] = path_length[k]
+            i_d0[k] = d0[k]
 
 
 class _EpisodeStream:
@@ -210,11 +342,10 @@ class OVONVectorEnv(gym.vector.VectorEnv):
         self.collisions = np.zeros(N, np.int64)
         self.num_steps = np.zeros(N, np.int64)
         self._collided = np.zeros(N, np.bool_)
-        self._moved = np.zeros(N)
         self._episodes: list[Episode | None] = [None] * N
         self._homes: list[Home | None] = [None] * N
         self._fields: list[np.ndarray | None] = [None] * N
-        self._samplers: list = [None] * N            # geodesic.field_sampler of each running episode
+        self._slots = _FieldSlots(N)                 # the running episodes' fields, packed for the step kernel
         self._goals = np.array([""] * N, dtype=object)  # the goal text of every env (obs["goal"])
         self._experts: list[dict] = [{} for _ in range(N)]
         self._expert_cache: list[dict] = [{} for _ in range(N)]
@@ -239,7 +370,6 @@ class OVONVectorEnv(gym.vector.VectorEnv):
             self.prev_action[i] = 0
             self._episodes[i] = None
             self._fields[i] = None
-            self._samplers[i] = None
             self._goals[i] = ""
             return
         ep = self.dataset.episodes[idx]
@@ -248,14 +378,14 @@ class OVONVectorEnv(gym.vector.VectorEnv):
         if not is_free(home, x, z):
             raise ValueError(f"episode {ep.episode_id!r} ({ep.scene_id}): start_position {list(ep.start_position)} "
                              f"is off the navigable area of home {home.home_id!r}")
-        goal_targets(ep)  # ValueError naming the episode if no view point
-        field = experts_mod.goal_field(home, ep)
+        targets = goal_targets(ep)  # ValueError naming the episode if no view point
+        field = GOAL_FIELDS.get(home, ep, targets)
         d0 = geodesic.sample_field(home, field, (x, z))
         if not math.isfinite(d0):
             raise ValueError(f"episode {ep.episode_id!r} ({ep.scene_id}): no goal view point is reachable from "
                              f"start_position {list(ep.start_position)}")
         self._episodes[i], self._homes[i], self._fields[i] = ep, home, field
-        self._samplers[i] = _field_sampler(home, field)
+        self._slots.set(i, *geodesic._field_arrays(field))
         self._goals[i] = ep.object_category
         self.env_home[i] = self.atlas.index(home)
         self.x[i], self.z[i] = x, z
@@ -309,43 +439,33 @@ class OVONVectorEnv(gym.vector.VectorEnv):
         running = self.active & ~self.needs_reset
         cfg = self.config
         at = self.atlas
-        step_agents_flat(at.nav, at.off, at.nz, at.nx, at.cell, self.env_home, self.x, self.z, self.heading,
-                         self.tilt, a, float(cfg.forward_step), math.radians(cfg.turn_angle),
-                         math.radians(cfg.tilt_angle), math.radians(cfg.max_tilt), bool(cfg.allow_sliding), running,
-                         self._collided, self._moved)
-        d_prev = self.d.copy()
-        xs, zs, d, samplers = self.x.tolist(), self.z.tolist(), self.d, self._samplers
-        for i in np.flatnonzero(running).tolist():
-            sm = samplers[i]
-            if sm is not None:
-                d[i] = float(geodesic._sample(*sm, xs[i], zs[i], geodesic.EXACT_RADIUS))
-            else:
-                d[i] = geodesic.sample_field(self._homes[i], self._fields[i], (xs[i], zs[i]))
-        stop = (a == STOP) & running
-        reward, success = update_batch(d_prev, self.d, self._moved, self._collided, stop, running, self.path_length,
-                                       self.collisions, self.num_steps, float(cfg.success_distance),
-                                       self.reward_config)
-        self.prev_action[running] = a[running]
-        truncated = running & ~stop & (self.num_steps >= cfg.max_steps)
-        terminated = stop
-        final = terminated | truncated
+        rc = self.reward_config
+        # fresh output arrays every step (they are handed to the caller)
+        z = np.zeros
+        reward, terminated, truncated, final, collided = (z(N, np.float32), z(N, np.bool_), z(N, np.bool_),
+                                                          z(N, np.bool_), z(N, np.bool_))
+        fl = [z(N) for _ in INFO_FLOAT_KEYS]
+        sl = self._slots
+        _step_kernel(at.nav, at.nav_bool, at.kind, at.obj, at.off, at.nz, at.nx, at.cell, self.env_home, self.x,
+                     self.z, self.heading, self.tilt, a, float(cfg.forward_step), math.radians(cfg.turn_angle),
+                     math.radians(cfg.tilt_angle), math.radians(cfg.max_tilt), bool(cfg.allow_sliding), running,
+                     sl.flat, sl.off, sl.targets, sl.count, geodesic.EXACT_RADIUS, self.d, self.d0, self.path_length,
+                     self.collisions, self.num_steps, self.prev_action, float(cfg.success_distance),
+                     int(cfg.max_steps), float(rc.slack_reward), float(rc.collision_reward),
+                     float(rc.distance_reward_scale), float(rc.success_reward), reward, terminated, truncated, final,
+                     collided, *fl)
+        self._collided = collided
         info: dict[str, Any] = {"_final": final}
-        info["success"] = np.where(final, success, 0.0)
-        info["spl"] = np.where(final, spl_batch(success, self.d0, self.path_length), 0.0)
-        info["soft_spl"] = np.where(final, soft_spl_batch(self.d, self.d0, self.path_length), 0.0)
-        info["distance_to_goal"] = np.where(final, self.d, 0.0)
-        info["collisions"] = np.where(final, self.collisions, 0).astype(np.float64)
-        info["num_steps"] = np.where(final, self.num_steps, 0).astype(np.float64)
-        info["path_length"] = np.where(final, self.path_length, 0.0)
-        info["geodesic_distance"] = np.where(final, self.d0, 0.0)
+        info.update(zip(INFO_FLOAT_KEYS, fl))
         for k in INFO_STR_KEYS:
             info[k] = np.array([""] * N, dtype=object)
-        for i in np.flatnonzero(final):
+        ends = np.flatnonzero(final).tolist()
+        for i in ends:
             ep = self._episodes[i]
             info["episode_id"][i], info["scene_id"][i], info["object_category"][i] = (
                 ep.episode_id, ep.scene_id, ep.object_category)
-        info["collided"] = self._collided.copy()
-        for i in np.flatnonzero(final):
+        info["collided"] = collided.copy()
+        for i in ends:
             if self.autoreset:
                 self._start(i)
             else:
