@@ -9,20 +9,22 @@ Chunked form (chunk C; N chunks; per chunk, all chunks at once in batched matmul
     G = inclusive cumsum of g in the chunk; seg_i = starts in the chunk up to and including i;
     M_ij = [seg_i == seg_j] (same episode segment); f_i = [seg_i == 0] (token sees the entering state);
     l_j = [seg_j == seg_last] (token reaches the leaving state); c = [no start in chunk].
-    D_ij = exp(G_i - G_j) for j <= i and M_ij, else 0 (masked in log space before exp: no inf).
-    A = strict_lower(diag(beta) K K^T * D);  [U | W] = (I + A)^-1 [beta V | beta K exp(G) f]   (UT transform;
-        the unit-lower inverse by batched block recursion, ``tri_inverse``)
-    P = (Q K^T) * D;  Kd = K exp(G_last - G) l
-Then the only sequential part, two matmuls per chunk (S_n = state entering chunk n):
-    V'_n = U_n - W_n S_n;   S_{n+1} = c exp(G_last) S_n + Kd_n^T V'_n
-and, for every chunk at once after the loop, O = (Q exp(G) f) S_n + P V'_n. T is padded to a multiple of C with beta = 0,
-g = 0, k = q = v = 0 (padding changes nothing).
+    D_ij = exp(G_i - G_j) for j <= i and M_ij, else 0 (exp of the valid differences only: no inf).
+    A = strict_lower(diag(beta) K K^T * D);  X = (I + A)^-1 (UT transform; the unit-lower inverse by a batched
+        triangular solve of 16 x 16 blocks and block recursion, ``tri_inverse``)
+    Kb = beta exp(G) f K;  Vb = beta V;  Qg = Q exp(G) f;  P = (Q K^T) * D;  Kd = K exp(G_last - G) l
+Then the only sequential part, three matmuls per chunk (S_n = state entering chunk n):
+    R_n = Vb_n - Kb_n S_n;  V'_n = X_n R_n;  S_{n+1} = c exp(G_last) S_n + Kd_n^T V'_n
+(V' = U - W S of the WY form with U = X Vb, W = X Kb, without forming U and W), and, for every chunk at once
+after the loop, O = Qg S_n + P V'_n. T is padded to a multiple of C with beta = 0, g = 0, k = q = v = 0 (padding
+changes nothing).
 
-Memory: with autograd on, the chunked form runs as one autograd Function (``_LeanChunk``) that saves only its inputs
-and the state entering each chunk; the backward runs the state-gradient recursion by hand and recomputes the
-chunk-local part (D, the UT transform, P, ...) a group of chunks at a time. Forward temporaries are also bounded by
-that group size. ``memory_lean=False`` gives the plain graph (kept for tests and comparisons). Gates, decays and the state are computed in float32
-(float64 stays float64); the output is cast back to the input dtype.
+Memory: with autograd on, the chunked form runs as one autograd Function (``_LeanChunk``) that saves only its inputs,
+the state entering each chunk, V' and a few C x C matrices per chunk (X; also P and K K^T where 4 C^2 <= K V, see
+``_kept_names``); the backward runs the state-gradient recursion by hand and recomputes the rest of the chunk-local
+part (D, Kb, Qg, Kd, ...) a group of chunks at a time. Forward temporaries are also bounded by that group size.
+``memory_lean=False`` gives the plain graph (kept for tests and comparisons). Gates, decays and the state are
+computed in float32 (float64 stays float64); the output is cast back to the input dtype.
 
 On CUDA with fla importable both functions call fla's Triton kernels instead (see ``fla_glue``).
 """
@@ -77,8 +79,9 @@ def chunk_gated_delta_rule(q: Tensor, k: Tensor, v: Tensor, g: Tensor | None, be
         cu_seqlens: long [N + 1] offsets of N sequences packed in a batch of 1 (fla's varlen convention);
         episode_start: bool [B, T], True = the state is zero before that token;
         chunk_size: 16, 32, 64 (any positive int works on the PyTorch path);
-        memory_lean: (PyTorch path, with autograd) keep only the inputs and one state per chunk for the backward
-            and recompute the rest there (same gradients); False lets autograd keep every intermediate.
+        memory_lean: (PyTorch path, with autograd) keep only the inputs, one state per chunk, V' and a few C x C
+            matrices per chunk for the backward and recompute the rest there (same gradients); False lets autograd
+            keep every intermediate.
     Returns:
         o [B, T, H, V] in q's dtype; final state [B, H, K, V] (float32, or float64 for float64 inputs) if
         ``output_final_state`` else None.
@@ -162,7 +165,8 @@ def _chunk_local(qc, kc, vc, gc, bc, masks, kept: dict[str, Tensor] | None = Non
     """Everything of a run of chunks that does not need the entering state, for G chunks at once.
 
     qc (scaled), kc [G, B, H, C, K]; vc [G, B, H, C, V]; gc, bc [G, B, H, C]; masks () or (same [G, B, 1, C, C],
-    first, last [G, B, 1, C], carry [G, B, 1]); ``kept`` a dict with some of X, P, kk if already known (backward).
+    first, last [G, B, 1, C], carry [G, B, 1]); ``kept`` a dict with some of X, P, kk if already known (the
+    backward, which reads no Vb: then Vb is None).
     Returns a dict (see the module docstring): X = (I + A)^-1 [.., C, C], P [.., C, C], Kb = beta exp(G) f K,
     Vb = beta V, Qg = Q exp(G) f, Kd = K exp(G_last - G) l [.., C, K or V], c [G, B, H, 1], and the
     intermediates the hand-written backward reads: G, D, kk = K K^T, eG_f, a = beta exp(G) f, kd_w = exp(G_last - G) l.
@@ -175,6 +179,7 @@ def _chunk_local(qc, kc, vc, gc, bc, masks, kept: dict[str, Tensor] | None = Non
     # exp only of the valid differences (those above the diagonal can overflow), zero elsewhere; two selects
     # are cheaper than a masked fill with -inf (exp is slow on -inf and other underflowing inputs)
     D = torch.where(valid, torch.where(valid, G.unsqueeze(-1) - G.unsqueeze(-2), 0.0).exp_(), 0.0)  # [G, B, H, C, C]
+    backward = kept is not None
     kept = kept or {}
     inv, P, kk = kept.get("X"), kept.get("P"), kept.get("kk")
     if kk is None:
@@ -194,8 +199,8 @@ def _chunk_local(qc, kc, vc, gc, bc, masks, kept: dict[str, Tensor] | None = Non
     c = torch.exp(G_last)  # [G, B, H, 1]
     if carry_seg is not None:
         c = c * carry_seg.unsqueeze(-1)
-    return dict(X=inv, P=P, Kb=kc * a.unsqueeze(-1), Vb=vc * bc.unsqueeze(-1), Qg=qc * eG_f.unsqueeze(-1),
-                Kd=kc * kd_w.unsqueeze(-1), c=c, G=G, D=D, kk=kk, eG_f=eG_f, a=a, kd_w=kd_w)
+    return dict(X=inv, P=P, Kb=kc * a.unsqueeze(-1), Vb=None if backward else vc * bc.unsqueeze(-1),
+                Qg=qc * eG_f.unsqueeze(-1), Kd=kc * kd_w.unsqueeze(-1), c=c, G=G, D=D, kk=kk, eG_f=eG_f, a=a, kd_w=kd_w)
 
 
 def _heads(x: Tensor) -> Tensor:
