@@ -2,7 +2,7 @@
 
 Rows (``run_kernel_bench``): lanav chunked kernel, lanav token recurrence, fla's ``naive_recurrent_gated_delta_rule``
 and ``naive_chunk_gated_delta_rule`` (plain PyTorch references; skipped with a note where fla does not import).
-Each row: best of ``repeats`` wall-clock times (ms) of forward + backward of sum(o * w) + sum(S * w_s), and the ratio
+Each row: best of ``repeats`` wall-clock times (ms) of forward + backward of sum(o) + sum(S), and the ratio
 of that row's time to ours (``x_vs_ours`` > 1 means slower than our chunked kernel). Prints nothing; the CLI
 (``lanav bench backbones``) formats it.
 
@@ -34,17 +34,20 @@ def _inputs(B, T, H, K, V, device, dtype, seed=0):
 
 
 def _time(fn: Callable, args, repeats: int, device) -> float:
-    def once():
-        leaves = [a.detach().clone().requires_grad_(True) for a in args]
+    def fresh():  # new leaves per run, made before the clock starts (copying inputs is not the kernel's time)
+        return [a.detach().clone().requires_grad_(True) for a in args]
+
+    def once(leaves):
         o, s = fn(*leaves)
         (o.float().sum() + s.float().sum()).backward()
-    once()  # warm-up
+    once(fresh())  # warm-up
     best = float("inf")
     for _ in range(repeats):
+        leaves = fresh()
         if device.type == "cuda":
             torch.cuda.synchronize()
         t0 = time.perf_counter()
-        once()
+        once(leaves)
         if device.type == "cuda":
             torch.cuda.synchronize()
         best = min(best, time.perf_counter() - t0)
