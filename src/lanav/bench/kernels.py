@@ -2,9 +2,9 @@
 
 Rows (``run_kernel_bench``): lanav chunked kernel, lanav token recurrence, fla's ``naive_recurrent_gated_delta_rule``
 and ``naive_chunk_gated_delta_rule`` (plain PyTorch references; skipped with a note where fla does not import).
-Each row: best of ``repeats`` wall-clock times (ms) of forward + backward of sum(o) + sum(S), and the ratio
-of that row's time to ours (``x_vs_ours`` > 1 means slower than our chunked kernel). Prints nothing; the CLI
-(``lanav bench backbones``) formats it.
+Each row: best of ``repeats`` wall-clock times (ms; rounds over all forms in turn) of forward + backward of
+sum(o) + sum(S), and the ratio of that row's time to ours (``x_vs_ours`` > 1 means slower than our chunked kernel).
+Prints nothing; the CLI (``lanav bench backbones``) formats it.
 
 ``run_memory_bench``: peak resident memory (``ru_maxrss`` of a fresh subprocess) of one forward + backward of the
 chunked kernel with its memory-lean backward (default) and with autograd's plain graph (``memory_lean=False``),
@@ -33,25 +33,18 @@ def _inputs(B, T, H, K, V, device, dtype, seed=0):
     return [x.to(device=device, dtype=dtype) for x in (q, k, v, g, beta)] + [h0.to(device)]
 
 
-def _time(fn: Callable, args, repeats: int, device) -> float:
-    def fresh():  # new leaves per run, made before the clock starts (copying inputs is not the kernel's time)
-        return [a.detach().clone().requires_grad_(True) for a in args]
-
-    def once(leaves):
-        o, s = fn(*leaves)
-        (o.float().sum() + s.float().sum()).backward()
-    once(fresh())  # warm-up
-    best = float("inf")
-    for _ in range(repeats):
-        leaves = fresh()
-        if device.type == "cuda":
-            torch.cuda.synchronize()
-        t0 = time.perf_counter()
-        once(leaves)
-        if device.type == "cuda":
-            torch.cuda.synchronize()
-        best = min(best, time.perf_counter() - t0)
-    return best * 1000.0
+def _time_once(fn: Callable, args, device) -> float:
+    """Seconds of one forward + backward of ``fn`` on fresh leaves (made before the clock starts: copying the
+    inputs is not the kernel's time)."""
+    leaves = [a.detach().clone().requires_grad_(True) for a in args]
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+    t0 = time.perf_counter()
+    o, s = fn(*leaves)
+    (o.float().sum() + s.float().sum()).backward()
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+    return time.perf_counter() - t0
 
 
 def _forms(chunk_size: int):
@@ -79,7 +72,8 @@ def run_kernel_bench(B: int = 8, T: int = 512, H: int = 4, K: int = 128, V: int 
     """Time forward + backward of each form; returns one dict per form:
     {"form", "B", "T", "H", "K", "V", "dtype", "device", "threads", "ms", "x_vs_ours"} (+ "note" if skipped).
     ``threads`` sets torch's intra-op threads for the run (restored afterwards); None keeps the current setting.
-    ``progress`` (optional) is called with a short line after each form (the forms take seconds to minutes)."""
+    ``progress`` (optional) is called with a short line after each timed run (they take up to seconds each).
+    The ``repeats`` runs go round-robin over the forms; each row keeps its best."""
     device = torch.device(device)
     old_threads = torch.get_num_threads()
     if threads is not None:
@@ -87,14 +81,19 @@ def run_kernel_bench(B: int = 8, T: int = 512, H: int = 4, K: int = 128, V: int 
     try:
         args = _inputs(B, T, H, K, V, device, dtype)
         forms, notes = _forms(chunk_size)
-        rows = []
-        for name, fn in forms.items():
-            ms = _time(fn, args, repeats, device)
-            rows.append({"form": name, "B": B, "T": T, "H": H, "K": K, "V": V, "dtype": str(dtype).replace("torch.", ""),
-                         "device": device.type, "threads": torch.get_num_threads(), "chunk_size": chunk_size,
-                         "ms": round(ms, 3)})
-            if progress is not None:
-                progress(f"[{len(rows)}/{len(forms)}] {name}: {ms:.1f} ms")
+        for fn in forms.values():  # warm-up
+            _time_once(fn, args, device)
+        # rounds of every form in turn (not all repeats of one form, then the next): on a shared machine each
+        # form's best time then comes from the same stretch of load, which keeps the ratios comparable
+        best = {name: float("inf") for name in forms}
+        for r in range(repeats):
+            for name, fn in forms.items():
+                best[name] = min(best[name], _time_once(fn, args, device))
+                if progress is not None:
+                    progress(f"[round {r + 1}/{repeats}] {name}: {best[name] * 1e3:.1f} ms (best so far)")
+        rows = [{"form": name, "B": B, "T": T, "H": H, "K": K, "V": V, "dtype": str(dtype).replace("torch.", ""),
+                 "device": device.type, "threads": torch.get_num_threads(), "chunk_size": chunk_size,
+                 "ms": round(t * 1e3, 3)} for name, t in best.items()]
         ours = rows[0]["ms"]
         for r in rows:
             r["x_vs_ours"] = round(r["ms"] / ours, 2)
