@@ -115,8 +115,8 @@ def _chunk_torch(q, k, v, g, beta, scale, initial_state, episode_start, chunk_si
     N = -(-T // C)
     pad = N * C - T
 
-    # Layout chunk-major, [N, B, H, C, ...], contiguous: a chunk's slice is a contiguous view (no copies in the
-    # loop's matmuls) and ``unbind(0)``'s backward is one stack.
+    # Layout chunk-major, [N, B, H, C, ...], contiguous: a chunk's slice is a contiguous [B * H, C, ...] view
+    # (no copies in the scans' matmuls) and all chunks together are one [N * B * H, C, ...] batch.
     def heads(x: Tensor, d: int) -> Tensor:  # [B, T, H, d] -> [N, B, H, C, d] in the work dtype
         return pad_time(x.to(dt), pad).view(B, N, C, H, d).permute(1, 0, 3, 2, 4).contiguous()
 
@@ -232,8 +232,7 @@ def _scan(L: dict[str, Tensor], S: Tensor, out: tuple[Tensor, Tensor, Tensor] | 
         St, Vn = torch.stack(entering), torch.stack(v_new)
         o = torch.baddbmm(torch.bmm(L["Qg"].flatten(0, 2), St.flatten(0, 1)), L["P"].flatten(0, 2), Vn.flatten(0, 1))
     else:
-        o, St, Vn = (x.flatten(0, 2) if x.dim() == 5 else x for x in out)
-        St, Vn = St.view(n_g, B * H, K, V), Vn.view(n_g, B * H, -1, V)
+        o, St, Vn = out[0].flatten(0, 2), out[1].flatten(1, 2), out[2].flatten(1, 2)  # [GBH, C, V], [G, BH, ...]
         St[0].copy_(S)
         for n in range(n_g):
             S = St[n]
