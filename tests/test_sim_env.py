@@ -1,16 +1,21 @@
 """OVONVectorEnv / OVONEnv: vector == N single envs frame by frame, same-step auto-reset, eval mode
-(each episode once, then idle), spaces, experts, bad input."""
+(each episode once, then idle), spaces, experts, bad input; the one-call step kernel against the
+numpy reference functions; the goal-field cache."""
 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
 
+from lanav.sim import experts, geodesic
+from lanav.sim.agent import step_agents_flat
 from lanav.sim.env import OVONEnv
+from lanav.sim.metrics import RewardConfig, goal_targets, soft_spl_batch, spl_batch, update_batch
 from lanav.sim.types import MOVE_FORWARD, STOP, TURN_LEFT, SimConfig
-from lanav.sim.vector_env import OVONVectorEnv, reward_config_from
+from lanav.sim.vector_env import OVONVectorEnv, _GoalFieldCache, reward_config_from
 
 from test_sim_render_helpers import corridor_dataset, rooms_dataset
 
@@ -180,3 +185,78 @@ def test_view_writes_frames_and_maps(tmp_path):
     strip = np.asarray(Image.open(tmp_path / "val_seen_0_frames.png"))
     assert strip.shape == (16 + 12, 4 * (24 + 2), 3)     # 4 labelled frames side by side
     assert np.asarray(Image.open(tmp_path / "val_seen_0_map.png")).ndim == 3
+
+
+@pytest.mark.parametrize("sliding, reward", [(True, None), (False, RewardConfig.ovon_finetune())])
+def test_one_call_step_matches_the_numpy_reference(sliding, reward):
+    """The step kernel (physics, distance, metrics and reward of all envs in one numba call) gives
+    bit-identical results to the reference functions: step_agents_flat, geodesic.sample_field,
+    update_batch, spl_batch and soft_spl_batch (including the -0.0 reward of idle envs)."""
+    ds = rooms_dataset(8, seed=3)
+    cfg = dataclasses.replace(CFG, allow_sliding=sliding, max_steps=30)
+    N = 3
+    env = OVONVectorEnv(ds, N, cfg, seed=1, shuffle=False, episodes_per_env=3, reward=reward)
+    env.reset()
+    rc = env.reward_config
+    rng = np.random.default_rng(5)
+    finals = 0
+    for _ in range(150):
+        if env.done:
+            break
+        a = _actions(rng, N)
+        running = env.active & ~env.needs_reset
+        x, z, hd, tl = env.x.copy(), env.z.copy(), env.heading.copy(), env.tilt.copy()
+        d, L = env.d.copy(), env.path_length.copy()
+        coll, steps = env.collisions.copy(), env.num_steps.copy()
+        col, moved = np.zeros(N, np.bool_), np.zeros(N)
+        at = env.atlas
+        step_agents_flat(at.nav, at.off, at.nz, at.nx, at.cell, env.env_home.copy(), x, z, hd, tl, a,
+                         cfg.forward_step, math.radians(cfg.turn_angle), math.radians(cfg.tilt_angle),
+                         math.radians(cfg.max_tilt), cfg.allow_sliding, running, col, moved)
+        homes, fields = env.homes(), list(env._fields)
+        d_new = d.copy()
+        for i in np.flatnonzero(running):
+            d_new[i] = geodesic.sample_field(homes[i], fields[i], (x[i], z[i]))
+        stop = (a == STOP) & running
+        r_ref, s_ref = update_batch(d, d_new, moved, col, stop, running, L, coll, steps, cfg.success_distance, rc)
+        d0 = env.d0.copy()
+        _, r, term, trunc, info = env.step(a)
+        assert r.dtype == np.float32 and np.array_equal(r, r_ref) and np.array_equal(np.signbit(r), np.signbit(r_ref))
+        final = term | trunc
+        assert np.array_equal(term, stop) and np.array_equal(info["_final"], final)
+        assert np.array_equal(trunc, running & ~stop & (steps >= cfg.max_steps))
+        assert np.array_equal(info["collided"], col)
+        ref = {"success": s_ref, "spl": spl_batch(s_ref, d0, L), "soft_spl": soft_spl_batch(d_new, d0, L),
+               "distance_to_goal": d_new, "collisions": coll.astype(np.float64),
+               "num_steps": steps.astype(np.float64), "path_length": L, "geodesic_distance": d0}
+        for k, v in ref.items():
+            assert info[k].dtype == np.float64 and np.array_equal(info[k], np.where(final, v, 0.0)), k
+        keep = running & ~final                    # (ended envs were reset to their next episode)
+        for name, v in (("x", x), ("z", z), ("heading", hd), ("tilt", tl), ("d", d_new), ("path_length", L),
+                        ("collisions", coll), ("num_steps", steps)):
+            assert np.array_equal(getattr(env, name)[keep], v[keep]), name
+        finals += int(final.sum())
+    assert finals >= 5
+
+
+def test_goal_field_cache_is_lru_and_bounded_by_bytes():
+    ds = rooms_dataset(8, seed=4)
+    pairs = []
+    for ep in ds.episodes:
+        home = ds.home(ep.scene_id)
+        key = (id(home), goal_targets(ep).tobytes())
+        if key not in [k for k, _, _ in pairs]:
+            pairs.append((key, home, ep))
+    assert len(pairs) >= 3
+    one = experts.goal_field(pairs[0][1], pairs[0][2])
+    size = one.nbytes + one.targets.nbytes
+    cache = _GoalFieldCache(max_bytes=2 * size + size // 2)         # room for two fields of this size
+    f0 = cache.get(pairs[0][1], pairs[0][2], goal_targets(pairs[0][2]))
+    assert cache.get(pairs[0][1], pairs[0][2], goal_targets(pairs[0][2])) is f0          # a hit: the same field
+    np.testing.assert_array_equal(f0, geodesic.distance_field(pairs[0][1], goal_targets(pairs[0][2])))
+    cache.get(pairs[1][1], pairs[1][2], goal_targets(pairs[1][2]))
+    cache.get(pairs[0][1], pairs[0][2], goal_targets(pairs[0][2]))                      # 0 is now the newest
+    cache.get(pairs[2][1], pairs[2][2], goal_targets(pairs[2][2]))
+    keys = list(cache._d)
+    assert cache.bytes <= cache.max_bytes and len(cache) == 2
+    assert keys[0][2] == goal_targets(pairs[0][2]).tobytes() and keys[1][2] == goal_targets(pairs[2][2]).tobytes()

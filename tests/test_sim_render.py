@@ -172,3 +172,27 @@ def test_bad_inputs():
     h.material[5, 5] = 9
     with pytest.raises(ValueError, match="material"):
         Renderer(SimConfig()).render([h], [AgentState(1.0, 1.0, 0.0)])
+
+
+def test_render_arrays_returns_new_arrays_and_finds_every_tilt_table():
+    home = random_home(3)
+    cfg = SimConfig(width=24, height=20, depth=True)
+    r = Renderer(cfg)
+    h = np.array([r.atlas.index(home)] * 3, np.int64)
+    x, z, hd = np.array([1.5, 2.5, 3.5]), np.array([2.0, 3.0, 1.5]), np.array([0.3, -1.0, 2.0])
+    t30 = math.radians(30)
+    rgb1, d1 = r.render_arrays(h, x, z, hd, np.zeros(3))
+    rgb2, d2 = r.render_arrays(h, x, z, hd, np.array([t30, 0.0, -t30]))   # two new tilts, one known
+    rgb3, d3 = r.render_arrays(h, x, z, hd, np.zeros(3))                  # every tilt known: sorted lookup
+    assert not np.shares_memory(rgb1, rgb3) and not np.shares_memory(d1, d3)
+    np.testing.assert_array_equal(rgb1, rgb3)
+    np.testing.assert_array_equal(d1, d3)
+    np.testing.assert_array_equal(rgb2[1], rgb1[1])
+    # each frame as a fresh renderer (tables built in another order) draws it
+    for k, tl in enumerate((t30, 0.0, -t30)):
+        ref = Renderer(cfg).render([home], [AgentState(float(x[k]), float(z[k]), float(hd[k]), tl)])
+        np.testing.assert_array_equal(rgb2[k], ref[0][0])
+        np.testing.assert_array_equal(d2[k], ref[1][0])
+    # copy=False: views of the reused buffers
+    v = r.render_arrays(h, x, z, hd, np.zeros(3), copy=False)[0]
+    assert np.shares_memory(v, r.render_arrays(h, x, z, hd, np.zeros(3), copy=False)[0])

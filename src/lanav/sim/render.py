@@ -30,6 +30,10 @@ lazily: when a floor-standing solid is met, the bottom front first advances over
 the solid's foot (each floor pixel finds the cell where its ray meets the floor, hence its room's
 floor material), then over its face and top; a full-height solid or the void also brings the top
 front (ceiling) down to it and ends the march. Empty floor cells therefore cost one grid lookup.
+Spans of one colour (plain faces, and the ceiling from its per-pixel table) met while no floating
+span is drawn are only recorded during the march and filled after it, in short loops of their own
+(most of a frame's pixels are such spans; inside the march its many live values crowd the pixel
+loop out of the registers).
 
 Shading: base colour (``palette`` / ``palette_secondary`` by the material's pattern, in world
 units: ``PATTERN_PERIOD`` metre bands along the face, up the height, or both for checker; floors
@@ -774,7 +778,8 @@ def render_flat(kind, top, bottom, mat, floor_mat, rgb1, rgb2, rgb1u, rgb2u, pat
     N = env_x.shape[0]
     P = rgb.shape[0] // (3 * N) if N > 0 else 0
     # one task per env: the per-env function receives its arrays once (numba reference-counts
-    # array arguments on every call, so calling per fan would cost more than it saves)
+    # array arguments on every call, so calling per fan would cost more than it saves).
+    # (Renderer.render_arrays calls this with a parallel chunk size of 1: dynamic scheduling.)
     for n in nb.prange(N):
         _render_env(n, P, kind, top, bottom, mat, floor_mat, rgb1, rgb2, rgb1u, rgb2u, pattern, home_off, home_nz,
                     home_nx, home_cell, home_wall, env_home, env_x, env_z, env_sin, env_cos, env_table, cam_h,
@@ -814,7 +819,8 @@ class Renderer:
                       tilt: np.ndarray, active: np.ndarray | None = None, copy: bool = True):
         """Render from packed state arrays: env_home int64 [N] (indices into ``self.atlas``),
         x/z/heading/tilt float64 [N]; active bool [N] (inactive: black). Returns rgb uint8 [N,H,W,3]
-        (and depth float32 [N,H,W] if config.depth). copy=False returns views of reused buffers."""
+        (and depth float32 [N,H,W] if config.depth): new arrays, rendered into directly; copy=False
+        renders into reused buffers and returns views of them (overwritten by the next call)."""
         cfg = self.config
         n = int(len(x))
         tab = self.tables.indices(np.asarray(tilt, np.float64))
@@ -829,14 +835,21 @@ class Renderer:
         a = self.atlas
         (fan_off, fan_sin, fan_cos, fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, tfloor, floor_s16,
          ceil_px) = self.tables.arrays
-        render_flat(a.kind, a.top, a.bottom, a.mat, a.floor_mat, a.rgb1, a.rgb2, a.rgb1u, a.rgb2u, a.pattern, a.off, a.nz, a.nx,
-                    a.cell, a.wall_h, np.asarray(env_home, np.int64), np.asarray(x, np.float64),
-                    np.asarray(z, np.float64), np.sin(np.asarray(heading, np.float64)),
-                    np.cos(np.asarray(heading, np.float64)), tab, float(cfg.camera_height),
-                    fan_off, fan_sin, fan_cos, fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, tfloor, floor_s16, ceil_px,
-                    int(self.tables.max_fans), rgb,
-                    depth, bool(cfg.depth), filled, np.asarray(active, np.bool_), self._ceil, self._void,
-                    SHADE_PER_M, PATTERN_PERIOD)
+        # envs are handed to the threads one at a time (dynamic scheduling): frames differ in cost (a
+        # wall close ahead is cheap, a long view is not), and static halves of the batch left one
+        # thread idle for a few % of the call. (Set here, not in the kernel: a kernel that sets it
+        # cannot be cached.)
+        old_chunk = nb.set_parallel_chunksize(1)
+        try:
+            render_flat(a.kind, a.top, a.bottom, a.mat, a.floor_mat, a.rgb1, a.rgb2, a.rgb1u, a.rgb2u, a.pattern,
+                        a.off, a.nz, a.nx, a.cell, a.wall_h, np.asarray(env_home, np.int64), np.asarray(x, np.float64),
+                        np.asarray(z, np.float64), np.sin(np.asarray(heading, np.float64)),
+                        np.cos(np.asarray(heading, np.float64)), tab, float(cfg.camera_height),
+                        fan_off, fan_sin, fan_cos, fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, tfloor, floor_s16,
+                        ceil_px, int(self.tables.max_fans), rgb, depth, bool(cfg.depth), filled,
+                        np.asarray(active, np.bool_), self._ceil, self._void, SHADE_PER_M, PATTERN_PERIOD)
+        finally:
+            nb.set_parallel_chunksize(old_chunk)
         out = rgb.reshape(n, cfg.height, cfg.width, 3)
         if cfg.depth:
             return out, depth.reshape(n, cfg.height, cfg.width)
