@@ -2,13 +2,18 @@
 rendering) for 32 envs at 64x64 and 128x128 on one and two numba threads.
 
     python benchmarks/bench_sim.py [--root DATASET] [--split val_seen] [--num-envs 32]
-                                   [--sizes 64,128] [--threads 1,2] [--seconds 5] [--json out.json]
+                                   [--sizes 64,128] [--threads 1,2] [--seconds 5] [--repeat 1]
+                                   [--json out.json]
 
 Actions are random (stop 1 %, forward 50 %, turns 20 % each, looks 4.5 % each) so that episodes run
 long and auto-reset sometimes, as in training; each measurement starts after a warm-up (numba
 compilation, every tilt's camera table, the homes packed). Besides the env rate it reports the
 render-only rate (``Renderer.render_arrays`` on the same states) and CPU ms per batched step; on a
-shared machine the wall-clock rate depends on the load, which is printed with the table.
+shared machine the wall-clock rate depends on the load, which is printed with the table. ``--repeat
+k`` measures every row k times, alternating rows, and reports the min / median / max. Episode resets
+compute their goal's distance field once per (home, goal) and process (the vector env's field cache):
+a row's ``new_fields`` counts the cache misses of its timed part (each ~2 ms of Dijkstra when the
+experts' cache does not hold the field either; the first rows of a run pay for them).
 Without ``--root`` it uses the cached default dataset (``lanav.sim.dataset.default_dataset``).
 
 ``measure_env_speed(dataset, num_envs, size, threads, seconds)`` is what ``lanav sim check`` calls.
@@ -41,7 +46,7 @@ def measure(dataset, num_envs: int = 32, size: int = 128, threads: int = 1, seco
     import numba
 
     from lanav.sim.types import SimConfig
-    from lanav.sim.vector_env import OVONVectorEnv
+    from lanav.sim.vector_env import GOAL_FIELDS, OVONVectorEnv
 
     old = numba.get_num_threads()
     used = _threads(threads)
@@ -53,12 +58,14 @@ def measure(dataset, num_envs: int = 32, size: int = 128, threads: int = 1, seco
         for k in range(60):                              # warm-up: compile, tilt tables, homes packed
             env.step(acts[k])
         n = 0
+        fields0 = GOAL_FIELDS.computed
         c0, t0 = time.process_time(), time.perf_counter()
         while time.perf_counter() - t0 < seconds:
             env.step(acts[n % len(acts)])
             n += 1
         wall = time.perf_counter() - t0
         cpu = time.process_time() - c0
+        new_fields = GOAL_FIELDS.computed - fields0
         # render only, on the envs' current states
         r = env.renderer
         m, t1 = 0, time.perf_counter()
@@ -71,7 +78,7 @@ def measure(dataset, num_envs: int = 32, size: int = 128, threads: int = 1, seco
         numba.set_num_threads(old)
     return {"num_envs": num_envs, "resolution": f"{size}x{size}", "threads": used,
             "steps_per_s": round(n * num_envs / wall, 1), "cpu_ms_per_step": round(1e3 * cpu / max(n, 1), 3),
-            "render_frames_per_s": round(m * num_envs / rwall, 1), "batched_steps": n}
+            "render_frames_per_s": round(m * num_envs / rwall, 1), "batched_steps": n, "new_fields": new_fields}
 
 
 def measure_env_speed(dataset, num_envs: int = 32, size: int = 128, threads: int = 1, seconds: float = 3.0) -> float:
@@ -87,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", default="64,128")
     ap.add_argument("--threads", default="1,2")
     ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument("--repeat", type=int, default=1, help="measure every row this many times (min/median/max)")
     ap.add_argument("--json", default=None, help="write the results here (JSON)")
     ap.add_argument("--active-wait", action="store_true",
                     help="leave OpenMP's busy-waiting on (default: OMP_WAIT_POLICY=PASSIVE, which on a shared "
@@ -101,26 +109,43 @@ def main(argv: list[str] | None = None) -> int:
     ds = EpisodeDataset(root, args.split)
     sizes = [int(s) for s in args.sizes.split(",") if s]
     threads = [int(t) for t in args.threads.split(",") if t]
-    rows = []
-    for size in sizes:
-        for t in threads:
-            row = measure(ds, args.num_envs, size, t, args.seconds)
-            rows.append(row)
-            print(f"  {row['resolution']:>8} threads={row['threads']}: {row['steps_per_s']:>9.0f} steps/s "
-                  f"({row['cpu_ms_per_step']:.2f} CPU ms per batched step, render only "
-                  f"{row['render_frames_per_s']:.0f} frames/s)", flush=True)
+    load0 = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    runs: dict[tuple, list[dict]] = {}
+    for rep in range(max(1, args.repeat)):
+        for size in sizes:
+            for t in threads:
+                row = measure(ds, args.num_envs, size, t, args.seconds)
+                runs.setdefault((size, t), []).append(row)
+                print(f"  {row['resolution']:>8} threads={row['threads']}: {row['steps_per_s']:>9.0f} steps/s "
+                      f"({row['cpu_ms_per_step']:.2f} CPU ms per batched step, render only "
+                      f"{row['render_frames_per_s']:.0f} frames/s, {row['new_fields']} goal-field cache misses)",
+                      flush=True)
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    rows = []
+    for reps in runs.values():
+        row = dict(reps[-1])
+        for k in ("steps_per_s", "cpu_ms_per_step", "render_frames_per_s"):
+            v = sorted(r[k] for r in reps)
+            row[k] = float(np.median(v))
+            row[k + "_min"], row[k + "_max"] = v[0], v[-1]
+        row["repeats"] = len(reps)
+        rows.append(row)
     print()
     print(f"OVONVectorEnv speed, {args.num_envs} envs, split {args.split} of {root}")
-    print(f"(machine: {os.cpu_count()} CPUs, load average {load[0]:.1f}; target >= 10,000 steps/s at 128x128 on 2 cores)")
-    print(f"{'resolution':>10} | {'threads':>7} | {'env steps/s':>11} | {'CPU ms/step':>11} | {'render frames/s':>15}")
-    print("-" * 68)
+    print(f"(machine: {os.cpu_count()} CPUs, load average {load0[0]:.1f} before, {load[0]:.1f} after; "
+          f"target >= 10,000 steps/s at 128x128 on 2 cores)")
+    rep = "median (min-max)" if args.repeat > 1 else ""
+    print(f"{'resolution':>10} | {'threads':>7} | {'env steps/s ' + rep:>26} | {'CPU ms/step':>11} | "
+          f"{'render frames/s ' + rep:>30}")
+    print("-" * 94)
     for r in rows:
-        print(f"{r['resolution']:>10} | {r['threads']:>7} | {r['steps_per_s']:>11.0f} | {r['cpu_ms_per_step']:>11.2f} | "
-              f"{r['render_frames_per_s']:>15.0f}")
+        rng = (lambda k: f" ({r[k + '_min']:.0f}-{r[k + '_max']:.0f})") if args.repeat > 1 else (lambda k: "")
+        print(f"{r['resolution']:>10} | {r['threads']:>7} | {r['steps_per_s']:>9.0f}{rng('steps_per_s'):>17} | "
+              f"{r['cpu_ms_per_step']:>11.2f} | {r['render_frames_per_s']:>13.0f}{rng('render_frames_per_s'):>17}")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"rows": rows, "load_average": load[0], "cpus": os.cpu_count(), "root": str(root),
+            json.dump({"rows": rows, "runs": [r for reps in runs.values() for r in reps], "load_average": load[0],
+                       "load_average_before": load0[0], "cpus": os.cpu_count(), "root": str(root),
                        "split": args.split}, fh, indent=1)
         print(f"wrote {args.json}")
     return 0

@@ -111,6 +111,7 @@ class _GoalFieldCache:
     def __init__(self, max_bytes: int = FIELD_CACHE_BYTES):
         self.max_bytes = int(max_bytes)
         self.bytes = 0
+        self.computed = 0            # misses so far (fields fetched from the experts' cache or computed)
         self._d: "OrderedDict[tuple, tuple]" = OrderedDict()
 
     def __len__(self) -> int:
@@ -123,6 +124,7 @@ class _GoalFieldCache:
             self._d.move_to_end(key)
             return hit[1]
         field = experts_mod.goal_field(home, ep)
+        self.computed += 1
         size = int(field.nbytes) + int(field.targets.nbytes)
         self._d[key] = (home, field, size)
         self.bytes += size
