@@ -525,18 +525,24 @@ def _render_env(n, P, kind, top, bottom, mat, floor_mat, rgb1, rgb2, rgb1u, rgb2
                 if event == 1:
                     m = mat[ci]
                     pat = pattern[m]
-                    fshade = (FACE_X_SHADE if side == 0 else FACE_Z_SHADE) / (1.0 + shade_k * tin)
-                    # the front face has one shade: its two colours as bytes
-                    a_r = _u8(rgb1[m, 0] * fshade)
-                    a_g = _u8(rgb1[m, 1] * fshade)
-                    a_b = _u8(rgb1[m, 2] * fshade)
-                    b_r = _u8(rgb2[m, 0] * fshade)
-                    b_g = _u8(rgb2[m, 1] * fshade)
-                    b_b = _u8(rgb2[m, 2] * fshade)
-                    u_face = (z0 + dz * tin) if side == 0 else (x0 + dx * tin)
-                    vband = _band(u_face, period)
                     te_face_lo = (bt - ch) / tin
                     te_face_hi = (tp - ch) / tin
+                    # most solid cells met are hidden behind a nearer face of the same solid (the
+                    # bottom front is already above this face's top): no colours needed for those
+                    a_r = a_g = a_b = b_r = b_g = b_b = np.uint8(0)
+                    vband = 0
+                    u_face = 0.0
+                    if bt > 1e-6 or (lo < hi and pix_te[lo] <= te_face_hi):
+                        fshade = (FACE_X_SHADE if side == 0 else FACE_Z_SHADE) / (1.0 + shade_k * tin)
+                        # the front face has one shade: its two colours as bytes
+                        a_r = _u8(rgb1[m, 0] * fshade)
+                        a_g = _u8(rgb1[m, 1] * fshade)
+                        a_b = _u8(rgb1[m, 2] * fshade)
+                        b_r = _u8(rgb2[m, 0] * fshade)
+                        b_g = _u8(rgb2[m, 1] * fshade)
+                        b_b = _u8(rgb2[m, 2] * fshade)
+                        u_face = (z0 + dz * tin) if side == 0 else (x0 + dx * tin)
+                        vband = _band(u_face, period)
                     if bt <= 1e-6:
                         # floor-standing: the face extends the bottom front
                         if pat == 0 or pat == 2:
@@ -545,7 +551,7 @@ def _render_env(n, P, kind, top, bottom, mat, floor_mat, rgb1, rgb2, rgb1u, rgb2
                             c_r = b_r if sel else a_r
                             c_g = b_g if sel else a_g
                             c_b = b_b if sel else a_b
-                            if not floating:
+                            if not floating and lo < hi and pix_te[lo] <= te_face_hi:
                                 # recorded, filled after the march
                                 L = lo                        # first pixel with te > te_face_hi
                                 R = hi
@@ -670,7 +676,7 @@ def _render_env(n, P, kind, top, bottom, mat, floor_mat, rgb1, rgb2, rgb1u, rgb2
                 if full:
                     # a full-height solid or the void: the ceiling down to here, the void between
                     te_end = ceil_h / tin
-                    if not floating:
+                    if not floating and hi > lo and pix_te[hi - 1] > te_end:
                         L = lo                                # first pixel with te > te_end
                         R = hi
                         while L < R:
