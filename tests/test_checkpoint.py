@@ -98,7 +98,7 @@ def test_incompatible_dims_are_rejected_naming_the_keys(tmp_path):
     sd = policy_for("gru").state_dict()
     sd = {k: v for k, v in sd.items() if not k.startswith("image_encoder")}
     save_checkpoint(tmp_path / "b", model=sd, counters={"env_steps": 1})
-    with pytest.raises(CheckpointError, match=r"missing keys image_encoder\.convs\.0\.bias"):
+    with pytest.raises(CheckpointError, match=r"missing keys image_encoder\.blocks\.0\.0\.bias"):
         load_checkpoint(tmp_path / "b", policy_for("gru"))
 
 

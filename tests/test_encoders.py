@@ -222,3 +222,37 @@ def test_cnn_pool_grid_sizes():
         assert enc(torch.zeros(2, 16, 24, 3, dtype=torch.uint8)).shape == (2, 6)
     with pytest.raises(ValueError, match="pool must be >= 1"):
         CNNImageEncoder((4,), (3,), (2,), pool=0)
+
+
+def test_goal_film_cnn_starts_as_the_plain_cnn_and_learns_from_the_goal():
+    torch.manual_seed(0)
+    plain = CNNImageEncoder((4, 8), (3, 3), (2, 2), out_dim=6)
+    film = CNNImageEncoder((4, 8), (3, 3), (2, 2), out_dim=6, goal_dim=5)
+    missing = film.load_state_dict(plain.state_dict(), strict=False)
+    assert sorted(missing.missing_keys) == ["film.0.bias", "film.0.weight", "film.1.bias", "film.1.weight"]
+    x = torch.randint(0, 256, (3, 12, 12, 3), dtype=torch.uint8)
+    g = torch.randn(3, 5)
+    torch.testing.assert_close(film(x, g), plain(x))          # zero-initialised FiLM = identity
+    with torch.no_grad():
+        film.film[0].weight.normal_()
+    assert not torch.allclose(film(x, g), film(x, torch.randn(3, 5)))  # the goal now changes the features
+    film(x, g).sum().backward()
+    assert film.film[0].weight.grad is not None and film.film[0].weight.grad.abs().sum() > 0
+    with pytest.raises(ValueError, match=r"goal \[B, goal_dim\] = \[3, 5\], got None"):
+        film(x)
+    with pytest.raises(ValueError, match="not goal-conditioned"):
+        plain(x, g)
+
+
+def test_policy_passes_the_goal_to_a_film_cnn():
+    from lanav.policy.lanav_policy import LANavPolicy
+
+    cfg = ModelConfig(backbone="gru", d_model=16, n_layers=1, text_encoder="hash", text_dim=8, text_prefetch="none",
+                      cnn=CNNConfig(channels=[4], kernel_sizes=[3], strides=[2], out_dim=5, goal_film=True))
+    pol = LANavPolicy(cfg)
+    assert pol.image_encoder.conditioned and pol.image_encoder.goal_dim == 8
+    obs = {"rgb": np.zeros((2, 8, 8, 3), np.uint8), "goal": np.array(["sofa", "bed"]), "prev_action": np.array([-1, 2])}
+    out = pol.act(obs)
+    assert out.action.shape == (2,)
+    with pytest.raises(ValueError, match="goal_film conditions the offline CNN only"):
+        build_image_encoder(ModelConfig(image_encoder="siglip", cnn=CNNConfig(goal_film=True)))

@@ -254,3 +254,23 @@ def test_default_dataset_never_overwrites_a_given_folder(tiny, tmp_path):
     with pytest.raises(ValueError, match="refusing"):
         dsmod.default_dataset(other, progress=False)
     assert (other / "notes.txt").read_text() == "mine"
+
+
+def test_within_filters_by_start_distance_and_counts_the_rest(tmp_path):
+    from lanav.sim.dataset import EpisodeDataset, generate_dataset
+
+    generate_dataset(tmp_path, splits=["val_seen"], sizes={"val_seen": (1, 12)}, max_geodesic=6.0)
+    ds = EpisodeDataset(tmp_path, "val_seen")
+    d = sorted(e.geodesic_distance for e in ds.episodes)
+    assert ds.episodes and max(d) <= 6.0 and min(d) >= 1.0
+    cut = d[len(d) // 2]
+    near = ds.within(cut)
+    assert len(near.episodes) + near.dropped == len(ds.episodes) and near.dropped > 0
+    assert all(e.geodesic_distance <= cut for e in near.episodes)
+    assert ds.within(None) is ds
+    with pytest.raises(ValueError, match="no episode of split 'val_seen'"):
+        ds.within(0.5)
+    with pytest.raises(ValueError, match="must be > 0"):
+        ds.within(-1.0)
+    with pytest.raises(ValueError, match="must exceed the minimum start distance"):
+        generate_dataset(tmp_path / "b", splits=["val_seen"], sizes={"val_seen": (1, 2)}, max_geodesic=0.5)

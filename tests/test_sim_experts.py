@@ -167,3 +167,30 @@ def test_speed_measurement_runs(tmp_path):
     generate_dataset(tmp_path, sizes={"val_seen": (1, 3)}, splits=["val_seen"], seed=2)
     rate = env_speed(EpisodeDataset(tmp_path, "val_seen"), num_envs=4, size=16, threads=1, seconds=0.2)
     assert rate > 0
+
+
+def test_experts_level_a_tilted_camera_and_the_oracle_faces_the_object_before_stopping(gen):
+    home, eps = _episodes(gen)
+    e = eps[0]
+    for cls in (OracleExpert, FrontierTeacher):
+        x, z = e.start_position[0], e.start_position[2]
+        assert cls(home, e, CFG).act(AgentState(x, z, 0.0, math.radians(30))) == LOOK_DOWN
+        assert cls(home, e, CFG).act(AgentState(x, z, 0.0, -math.radians(30))) == LOOK_UP
+    # at a view point with the wrong heading the oracle turns first, then stops facing the view point's heading
+    vp = e.goals[0].view_points[0]
+    from lanav.sim.episodes import quaternion_yaw
+
+    want = quaternion_yaw(vp.rotation)
+    s = AgentState(vp.position[0], vp.position[2], want + math.pi)
+    oracle = OracleExpert(home, e, CFG)
+    actions = []
+    for _ in range(8):
+        a = oracle.act(s)
+        actions.append(a)
+        if a == STOP:
+            break
+        s, _, moved = step_agent(home, s, a, CFG)
+        assert moved == 0.0
+    assert actions[-1] == STOP and len(actions) > 1
+    err = abs((s.heading - want + math.pi) % (2 * math.pi) - math.pi)
+    assert err <= math.radians(CFG.turn_angle / 2) + 1e-9

@@ -52,6 +52,7 @@ class CNNConfig:
     out_dim: int = 256                       # v_t's size
     norm: Literal["group", "none"] = "group"
     pool: int = 2                            # adaptive average pool to a pool x pool grid before the Linear
+    goal_film: bool = False                  # condition every conv block on the goal embedding (FiLM); see encoders/cnn.py
 
 
 @dataclass
@@ -82,6 +83,10 @@ class DataConfig:
     style: str = "default"                   # generator style of the default dataset ("default" | "hssd")
     train_split: str = "train"
     val_split: str = "val_seen"
+    # keep only episodes whose start geodesic distance is at most this (metres), in training and in
+    # the trainer's validation alike; None: all. The cpu preset uses the paper's first distance bin
+    # (0-8 m would still be mostly long exploration at this scale; see configs/cpu.yaml)
+    max_start_distance: Optional[float] = None
 
 
 @dataclass

@@ -13,14 +13,20 @@ __all__ = ["ImageEncoder", "TextEncoder", "CachedTextEncoder", "HashTextEncoder"
            "build_image_encoder", "build_text_encoder"]
 
 
-def build_image_encoder(model_cfg, device="cpu") -> ImageEncoder:
-    """``model_cfg.image_encoder``: "cnn" (trainable) | "siglip" (frozen, from ``model_cfg.siglip_path``)."""
+def build_image_encoder(model_cfg, device="cpu", goal_dim: int = 0) -> ImageEncoder:
+    """``model_cfg.image_encoder``: "cnn" (trainable) | "siglip" (frozen, from ``model_cfg.siglip_path``).
+    ``goal_dim``: the goal embedding's size, used when ``model_cfg.cnn.goal_film`` conditions the CNN."""
     kind = model_cfg.image_encoder
     if kind == "cnn":
         from lanav.encoders.cnn import CNNImageEncoder
 
         c = model_cfg.cnn
-        return CNNImageEncoder(c.channels, c.kernel_sizes, c.strides, c.out_dim, c.norm, c.pool)
+        if c.goal_film and goal_dim < 1:
+            raise ValueError(f"model.cnn.goal_film needs the goal embedding's size, got goal_dim={goal_dim}")
+        return CNNImageEncoder(c.channels, c.kernel_sizes, c.strides, c.out_dim, c.norm, c.pool,
+                               goal_dim if c.goal_film else 0)
+    if getattr(model_cfg.cnn, "goal_film", False):
+        raise ValueError(f"model.cnn.goal_film conditions the offline CNN only; image_encoder is {kind!r}")
     if kind == "siglip":
         from lanav.encoders.siglip import SiglipImageEncoder, load_siglip
 

@@ -82,8 +82,8 @@ class LANavPolicy(nn.Module):
                  backbone: nn.Module | None = None, device="cpu"):
         super().__init__()
         self.config = config
-        img = image_encoder if image_encoder is not None else build_image_encoder(config, device)
         txt = text_encoder if text_encoder is not None else build_text_encoder(config, device)
+        img = image_encoder if image_encoder is not None else build_image_encoder(config, device, int(txt.out_dim))
         self.image_trainable = bool(img.trainable)
         if self.image_trainable:
             self.image_encoder = img
@@ -167,7 +167,12 @@ class LANavPolicy(nn.Module):
         pa = flat.prev_action
         if pa.numel() and (int(pa.min()) < -1 or int(pa.max()) >= NUM_ACTIONS):
             raise ValueError(f"prev_action must lie in -1..{NUM_ACTIONS - 1}, got values in {int(pa.min())}..{int(pa.max())}")
-        v = self._image(flat.image) if self.image_trainable else flat.image
+        if not self.image_trainable:
+            v = flat.image
+        elif getattr(self._image, "conditioned", False):   # goal-conditioned CNN (FiLM)
+            v = self._image(flat.image, flat.goal)
+        else:
+            v = self._image(flat.image)
         e = self.prev_action_embed(pa + 1)  # -1 (episode start) -> 0, the start token
         dt = self.fuse.weight.dtype
         o = self.fuse(torch.cat([v.to(dt), flat.goal.to(dt), e.to(dt)], dim=-1))

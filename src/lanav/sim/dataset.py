@@ -444,6 +444,25 @@ class EpisodeDataset:
         view.episodes = sorted(picked, key=lambda e: order[id(e)])
         return view
 
+    def within(self, max_distance: float | None) -> "EpisodeDataset":
+        """A view of the episodes whose start geodesic distance is at most ``max_distance`` metres
+        (None: this dataset), kept in dataset order; ``dropped`` counts what the filter removed.
+        Shares this dataset's home cache. An empty result is an error, not a silent no-op."""
+        if max_distance is None:
+            return self
+        if not max_distance > 0:
+            raise ValueError(f"max start distance must be > 0 metres (or None), got {max_distance}")
+        kept = [e for e in self.episodes if e.geodesic_distance <= max_distance]
+        if not kept:
+            raise ValueError(f"no episode of split {self.split!r} in {self.root} starts within {max_distance} m "
+                             f"(of {len(self.episodes)}; shortest {min(e.geodesic_distance for e in self.episodes):.2f} m)")
+        view = copy.copy(self)
+        view.episodes = kept
+        view.dropped = len(self.episodes) - len(kept)
+        return view
+
+    dropped: int = 0   # episodes a ``within`` filter removed (0 for a whole split)
+
     def check_geometry(self) -> None:
         """Build every home and check every episode against it (DatasetError on the first problem)."""
         for sid in self._by_scene:
@@ -478,25 +497,31 @@ def _source_hash() -> str:
 
 
 def generate_dataset(root: str | Path, style: str = "default", splits: Iterable[str] = SPLITS, seed: int = 0,
-                     sizes: dict[str, tuple[int, int]] | None = None, progress: bool = False, config=None) -> dict:
-    """Generate and write ``splits`` under ``root``. Returns per-split statistics (rejections by reason...)."""
+                     sizes: dict[str, tuple[int, int]] | None = None, progress: bool = False, config=None,
+                     max_geodesic: float | None = None) -> dict:
+    """Generate and write ``splits`` under ``root``. Returns per-split statistics (rejections by reason...).
+    ``max_geodesic``: the longest start geodesic distance (metres; default OVON's 30 m)."""
     from lanav.sim.episodes import EpisodeRules, generate_split
     from lanav.sim.types import SimConfig
 
     sizes = {**DEFAULT_SIZES, **(sizes or {})}
     config = config or SimConfig()
+    rules = EpisodeRules() if max_geodesic is None else EpisodeRules(max_geodesic=float(max_geodesic))
+    if not rules.min_geodesic < rules.max_geodesic:
+        raise ValueError(f"max_geodesic must exceed the minimum start distance {rules.min_geodesic} m, got {max_geodesic}")
     report = {}
     for split in splits:
         if split not in SPLITS:
             raise ValueError(f"unknown split {split!r}; expected one of {SPLITS}")
         n_homes, n_eps = sizes[split]
         t0 = time.time()
-        gen = generate_split(split, n_homes, n_eps, style=style, seed=seed, config=config, rules=EpisodeRules(),
+        gen = generate_split(split, n_homes, n_eps, style=style, seed=seed, config=config, rules=rules,
                              progress=progress)
         write_split(root, split, gen.episodes_by_scene, gen.homes, gen.specs)
         report[split] = {**dict(sorted(gen.stats.items())), "seconds": round(time.time() - t0, 2)}
     Path(root).mkdir(parents=True, exist_ok=True)
-    meta = {"style": style, "seed": seed, "sizes": {s: sizes[s] for s in report}, "vocab_hash": vocab.VOCAB_HASH,
+    meta = {"style": style, "seed": seed, "sizes": {s: sizes[s] for s in report}, "max_geodesic": rules.max_geodesic,
+            "vocab_hash": vocab.VOCAB_HASH,
             "stats": report}
     (Path(root) / "generation.json").write_text(json.dumps(meta, indent=1))
     return report
@@ -523,7 +548,8 @@ def _file_lock(path: Path):
 
 
 def default_dataset(root: str | Path | None = None, style: str = "default", seed: int = 0,
-                    sizes: dict[str, tuple[int, int]] | None = None, progress: bool = True) -> Path:
+                    sizes: dict[str, tuple[int, int]] | None = None, progress: bool = True,
+                    max_geodesic: float | None = None) -> Path:
     """The small default dataset, generated on first use into ``root`` (default
     ``$LANAV_CACHE/datasets/<style>-<hash>``, the hash covering the generating code, seed and sizes).
     A given ``root`` that already holds a dataset (ours, or real HM3D-OVON split folders) is returned
@@ -539,7 +565,8 @@ def default_dataset(root: str | Path | None = None, style: str = "default", seed
             raise ValueError(f"{root} exists, is not empty and holds no OVON-v1 split folder; refusing to generate "
                              "a dataset into it")
     else:
-        key = hashlib.sha256(json.dumps([_source_hash(), style, seed, sorted(sizes.items())]).encode()).hexdigest()[:12]
+        parts = [_source_hash(), style, seed, sorted(sizes.items())] + ([] if max_geodesic is None else [float(max_geodesic)])
+        key = hashlib.sha256(json.dumps(parts).encode()).hexdigest()[:12]
         root = vocab.cache_dir() / "datasets" / f"{style}-{key}"
     done = root / "generation.json"
     if done.exists():
@@ -552,7 +579,7 @@ def default_dataset(root: str | Path | None = None, style: str = "default", seed
             shutil.rmtree(tmp)
         if progress:
             print(f"lanav: generating the default {style!r} dataset into {root} (first use) ...", flush=True)
-        generate_dataset(tmp, style=style, seed=seed, sizes=sizes, progress=progress)
+        generate_dataset(tmp, style=style, seed=seed, sizes=sizes, progress=progress, max_geodesic=max_geodesic)
         if root.exists():
             root.rmdir()  # only an empty folder can be here (checked above / a stale cache entry has none)
         os.replace(tmp, root)

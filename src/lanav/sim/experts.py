@@ -6,8 +6,10 @@ cheap enough to query at every step of every env.
 ``OracleExpert`` follows the geodesic distance field to the nearest view point of any goal
 instance: turn towards the next waypoint (``lanav.sim.geodesic.next_waypoint``) while the heading
 error exceeds 15 degrees (half a turn, so one turn always brings it within tolerance), else move
-forward; stop once the distance to the nearest view point is under ``stop_distance`` (a margin
-below the success distance). After a forward move that did not advance (a collision), it picks its
+forward; once the distance to the nearest view point is under ``stop_distance`` (a margin below the
+success distance), turn to that view point's heading (which faces the object) and stop. Turning
+costs no path length, so SPL is unchanged, and a student imitating it learns to stop where the
+object is in view rather than at an arbitrary heading. After a forward move that did not advance (a collision), it picks its
 next moves by simulating one forward step at each of the 12 reachable headings
 (``lanav.sim.agent.step_agent``) and taking the lowest field value reached (plus a small cost per
 turn), until a forward move succeeds again.
@@ -26,6 +28,9 @@ the home is fully explored before the goal is near, it beelines as well. Path fo
 collision handling are the oracle's. Within 500 steps it succeeds on roughly 60-80 % of episodes
 (long episodes in big homes run out of steps while exploring); see ``lanav sim check``.
 
+Both level a tilted camera first (look_up / look_down back to 0): neither ever tilts it, but a
+DAgger student does, and the expert's label in such a state must lead back to views it knows.
+
 Both are stateful per episode (build a new one at each reset) and expect one ``act`` per step:
 they detect collisions from a forward move that left the agent in place.
 """
@@ -43,7 +48,8 @@ import numpy as np
 from lanav.sim.agent import AgentState, step_agent
 from lanav.sim.episodes import goal_targets, quaternion_yaw
 from lanav.sim.geodesic import distance_field, next_waypoint, sample_field
-from lanav.sim.types import FLOOR, MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT, Episode, Home, SimConfig
+from lanav.sim.types import (FLOOR, LOOK_DOWN, LOOK_UP, MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT, Episode, Home,
+                             SimConfig)
 
 
 @dataclass(frozen=True)
@@ -157,6 +163,13 @@ class _Follower:
             return MOVE_FORWARD
         return TURN_LEFT if best_k > 0 else TURN_RIGHT
 
+    @staticmethod
+    def _level(state: AgentState) -> int | None:
+        """The look action that brings a tilted camera back towards level (None when level)."""
+        if abs(state.tilt) < 1e-6:
+            return None
+        return LOOK_DOWN if state.tilt > 0 else LOOK_UP
+
     def _finish(self, targets: np.ndarray, goals_headings: np.ndarray, state: AgentState) -> int:
         """At the goal: turn to the nearest view point's heading, then stop."""
         k = int(np.argmin(np.hypot(targets[:, 0] - state.x, targets[:, 1] - state.z)))
@@ -175,6 +188,8 @@ class OracleExpert(_Follower):
         super().__init__(home, config, expert)
         self.episode = episode
         self.field = goal_field(home, episode)
+        self.targets = goal_targets(episode.goals)
+        self.headings = _vp_headings(episode)
 
     def distance(self, state: AgentState) -> float:
         return sample_field(self.home, self.field, (state.x, state.z))
@@ -183,8 +198,11 @@ class OracleExpert(_Follower):
         key, cached = self._memo(state)
         if cached is not None:
             return cached
+        level = self._level(state)
+        if level is not None:
+            return self._remember(key, level)
         if self.distance(state) < self.stop_distance:
-            return self._remember(key, STOP)
+            return self._remember(key, self._finish(self.targets, self.headings, state))
         return self._remember(key, self._follow(self.home, self.field, state))
 
 
@@ -335,6 +353,9 @@ class FrontierTeacher(_Follower):
             return cached
         e = self.expert
         self._known = None
+        level = self._level(state)
+        if level is not None:   # (the map is revealed on the next call, from the levelled view)
+            return self._remember(key, level)
         _reveal(self.seen, self.home.cells, state.x, state.z, state.heading, math.radians(e.fov), e.visibility,
                 e.near_reveal, self.home.cell_size)
         d_goal = sample_field(self.home, self.goal, (state.x, state.z))

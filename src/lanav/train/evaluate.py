@@ -124,7 +124,7 @@ def evaluate_split(cfg, kind: str, policy=None, split: str | None = None, num_ep
 
     split = split or cfg.data.val_split
     root = default_dataset(cfg.data.root, style=cfg.data.style, progress=progress)
-    dataset = EpisodeDataset(root, split)
+    dataset = EpisodeDataset(root, split).within(cfg.data.max_start_distance)
     seed = cfg.seed if seed is None else seed
     actor = make_actor(kind, policy, cfg.dagger.expert, seed, cfg.bf16)
 

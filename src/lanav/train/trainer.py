@@ -77,7 +77,7 @@ def default_make_env(cfg, num_envs: int, seed: int):
     from lanav.sim.vector_env import OVONVectorEnv
 
     root = default_dataset(cfg.data.root, style=cfg.data.style)
-    dataset = EpisodeDataset(root, cfg.data.train_split)
+    dataset = EpisodeDataset(root, cfg.data.train_split).within(cfg.data.max_start_distance)
     # the env reads the trainer-style reward options (kind, slack, success, collision, distance_coef)
     return OVONVectorEnv(dataset, num_envs=num_envs, config=cfg.sim, seed=seed, shuffle=cfg.rollout.shuffle,
                          expert=cfg.dagger.expert, reward=cfg.ppo.reward)
