@@ -5,7 +5,8 @@
   category's instances and those of its children). The envs compute it with
   :func:`lanav.sim.geodesic.distance_field` over all the view points once per (home, goal set) —
   the field cache the experts share, :func:`lanav.sim.experts.goal_field` — and sample it at the
-  agent's position every step with :func:`lanav.sim.geodesic.sample_field`.
+  agent's position every step (:func:`lanav.sim.geodesic.sample_field`'s kernel, called for all
+  envs at once by the vector env's step kernel, with the scalar kernels at the end of this module).
 * Success ``S``: the agent called stop and ``d < success_distance`` (OVON: 0.25 m).
 * SPL = ``S * d0 / max(d0, L)``: ``d0`` is DistanceToGoal at reset (not the episode file's
   ``geodesic_distance``), ``L`` the summed Euclidean length of the agent's actual moves.

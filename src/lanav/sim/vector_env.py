@@ -38,6 +38,11 @@ frames, an empty goal and ``prev_action`` 0, never reports another final, and ``
 every env idles. Seeds: env ``i`` of ``OVONVectorEnv(..., seed=s)`` behaves exactly as
 ``OVONEnv(..., seed=s + i)`` (same episodes, same frames, same metrics; with ``shuffle=True``).
 
+Speed: a step is one numba call for the physics, distance to goal, metrics and rewards of all N
+envs (:func:`_step_kernel`, bit-identical to the numpy reference functions of lanav.sim.metrics),
+the auto-resets (goal fields from a process-wide LRU cache bounded by bytes, :data:`GOAL_FIELDS`),
+and one batched render into new arrays.
+
 Experts: :meth:`expert_action` returns the ``"teacher"`` (OVON's frontier teacher) or ``"oracle"``
 action of every env for its current state (lanav.sim.experts, one stateful expert per episode,
 built on first use). The teacher keeps a fog-of-war map updated at the states it is queried on, so
