@@ -274,3 +274,16 @@ def test_within_filters_by_start_distance_and_counts_the_rest(tmp_path):
         ds.within(-1.0)
     with pytest.raises(ValueError, match="must exceed the minimum start distance"):
         generate_dataset(tmp_path / "b", splits=["val_seen"], sizes={"val_seen": (1, 2)}, max_geodesic=0.5)
+
+
+def test_dataset_from_config_filters_a_given_root_and_checks_sizes(tmp_path):
+    from lanav.config import DataConfig
+    from lanav.sim.dataset import dataset_from_config, generate_dataset
+
+    generate_dataset(tmp_path, splits=["val_seen"], sizes={"val_seen": (1, 12)})
+    full = dataset_from_config(DataConfig(root=str(tmp_path)), "val_seen")
+    cut = sorted(e.geodesic_distance for e in full.episodes)[5]
+    near = dataset_from_config(DataConfig(root=str(tmp_path), max_start_distance=cut), "val_seen")
+    assert 0 < len(near.episodes) < len(full.episodes) and near.dropped == len(full.episodes) - len(near.episodes)
+    with pytest.raises(ValueError, match=r"data.sizes\['train'\] must map"):
+        dataset_from_config(DataConfig(sizes={"train": [3]}), "train")

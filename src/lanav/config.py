@@ -83,10 +83,13 @@ class DataConfig:
     style: str = "default"                   # generator style of the default dataset ("default" | "hssd")
     train_split: str = "train"
     val_split: str = "val_seen"
-    # keep only episodes whose start geodesic distance is at most this (metres), in training and in
-    # the trainer's validation alike; None: all. The cpu preset uses the paper's first distance bin
-    # (0-8 m would still be mostly long exploration at this scale; see configs/cpu.yaml)
+    # Episodes start at most this far (geodesic metres) from the goal, in training and in the trainer's
+    # validation alike; None: OVON's 1-30 m. With ``root`` None the default dataset is generated with
+    # this limit (its own cache entry); a given ``root`` is filtered (dropped episodes are counted).
     max_start_distance: Optional[float] = None
+    # (homes, episodes per home) per split of the generated default dataset, overriding
+    # lanav.sim.dataset.DEFAULT_SIZES; ignored when ``root`` is given
+    sizes: dict[str, list[int]] = field(default_factory=dict)
 
 
 @dataclass

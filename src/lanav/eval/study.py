@@ -183,6 +183,11 @@ class Study:
         if rollout_length is not None:
             cfg.rollout.length = int(rollout_length)
         cfg.seed = int(seed)
+        # the paper's analyses (distance bins up to 15 m+, context scaling, memory) need OVON's full
+        # 1-30 m episodes, so the study uses the standard default dataset even where the preset
+        # trains on a short-episode one (the cpu preset's main job)
+        cfg.data.max_start_distance = None
+        cfg.data.sizes = {}
         cfg.data.root = self.dataset_root("default")
         cfg.dagger.total_steps = int(self.cfg.train_steps)
         cfg.ppo.total_steps = int(self.cfg.ppo_steps)

@@ -470,6 +470,19 @@ class EpisodeDataset:
                 self.home(sid)
 
 
+def dataset_from_config(data, split: str, progress: bool = False) -> "EpisodeDataset":
+    """The ``split`` a ``lanav.config.DataConfig`` names: ``data.root``, or the default dataset of
+    ``data.style`` generated with ``data.sizes`` and ``data.max_start_distance``; episodes starting
+    farther than ``data.max_start_distance`` are left out (and counted in ``dropped``)."""
+    sizes = {k: tuple(int(x) for x in v) for k, v in (data.sizes or {}).items()}
+    for k, v in sizes.items():
+        if k not in SPLITS or len(v) != 2 or min(v) < 1:
+            raise ValueError(f"data.sizes[{k!r}] must map a split of {SPLITS} to [homes, episodes per home] >= 1, got {list(v)}")
+    root = default_dataset(data.root, style=data.style, sizes=sizes or None, progress=progress,
+                           max_geodesic=data.max_start_distance)
+    return EpisodeDataset(root, split).within(data.max_start_distance)
+
+
 # ----------------------------------------------------------------------------- default dataset
 DEFAULT_SIZES: dict[str, tuple[int, int]] = {  # split -> (homes, episodes per home)
     "train": (40, 50),

@@ -120,11 +120,10 @@ def evaluate_split(cfg, kind: str, policy=None, split: str | None = None, num_ep
     """``kind`` in KINDS on the first ``num_episodes`` (default ``cfg.eval.episodes``) of ``split``
     (default ``cfg.data.val_split``) of the embedded benchmark, ``cfg.eval.num_envs`` at a time."""
     from lanav.eval.runner import RunSettings, default_env_factory, run_split
-    from lanav.sim.dataset import EpisodeDataset, default_dataset
+    from lanav.sim.dataset import dataset_from_config
 
     split = split or cfg.data.val_split
-    root = default_dataset(cfg.data.root, style=cfg.data.style, progress=progress)
-    dataset = EpisodeDataset(root, split).within(cfg.data.max_start_distance)
+    dataset = dataset_from_config(cfg.data, split, progress=progress)
     seed = cfg.seed if seed is None else seed
     actor = make_actor(kind, policy, cfg.dagger.expert, seed, cfg.bf16)
 

@@ -73,11 +73,10 @@ def default_make_policy(cfg, device) -> torch.nn.Module:
 
 def default_make_env(cfg, num_envs: int, seed: int):
     """The embedded benchmark's training split in ``num_envs`` vectorised envs."""
-    from lanav.sim.dataset import EpisodeDataset, default_dataset
+    from lanav.sim.dataset import dataset_from_config
     from lanav.sim.vector_env import OVONVectorEnv
 
-    root = default_dataset(cfg.data.root, style=cfg.data.style)
-    dataset = EpisodeDataset(root, cfg.data.train_split).within(cfg.data.max_start_distance)
+    dataset = dataset_from_config(cfg.data, cfg.data.train_split, progress=True)
     # the env reads the trainer-style reward options (kind, slack, success, collision, distance_coef)
     return OVONVectorEnv(dataset, num_envs=num_envs, config=cfg.sim, seed=seed, shuffle=cfg.rollout.shuffle,
                          expert=cfg.dagger.expert, reward=cfg.ppo.reward)
