@@ -1,5 +1,9 @@
-# Sized to learn on a 2-core CPU in minutes: small dims, offline encoders (trainable CNN + frozen
-# MiniLM text), a low-resolution camera, a short context. Same recipe as `paper` otherwise.
+# Sized to learn on a 2-core CPU in minutes: small dims, offline encoders (trainable goal-conditioned
+# CNN + frozen MiniLM text), a low-resolution camera, a short context, and a short-episode version of
+# the embedded benchmark (same generator, homes style, vocabulary and splits; episodes start 1-3 m
+# from a goal view point, so the goal is usually in sight after a few turns). DAgger with the
+# oracle: on these episodes its labels are the most learnable (measured, README "Main job results").
+# The paper's analyses (lanav study) use OVON's full 1-30 m episodes instead.
 model:
   backbone: wsla
   d_model: 64
@@ -13,6 +17,14 @@ model:
     kernel_sizes: [5, 3, 3]
     strides: [2, 2, 2]
     out_dim: 64
+    goal_film: true            # stands in for SigLIP's image-text alignment (encoders/cnn.py)
+data:
+  max_start_distance: 3.0      # metres (OVON: 1-30 m); its own cached dataset
+  sizes:                       # [homes, episodes per home]; train: 80 homes for diversity
+    train: [80, 100]
+    val_seen: [10, 100]
+    val_seen_synonyms: [10, 100]
+    val_unseen: [10, 100]
 sim:
   width: 32
   height: 32
@@ -20,17 +32,19 @@ sim:
   max_steps: 500
   allow_sliding: true
 rollout:
-  num_envs: 8
+  num_envs: 32                 # batching the acting step amortises its per-call cost
   length: null                 # = model.context_length
 optim:
   lr: 1.0e-3                   # small model, few updates: a larger step than the paper's 2.5e-4
   eps: 1.0e-5
   max_grad_norm: 0.5
 dagger:
-  total_steps: 200000
-  expert: teacher
-  beta: 0.0
-  num_mini_batch: 2
+  total_steps: 220000
+  expert: oracle
+  beta: 1.0                    # the expert drives at first ...
+  beta_decay: 0.98             # ... and the student takes over (beta ~0.01 after 220 updates)
+  epochs: 4                    # each rollout is reused: collection costs more than an update
+  num_mini_batch: 4
 ppo:
   total_steps: 0               # DAgger only by default on CPU; set e.g. ppo.total_steps=50000 to fine-tune
   num_mini_batch: 2
@@ -40,8 +54,8 @@ ppo:
   actor_warmup_start: 3
   actor_update_start: 5
 eval:
-  interval_steps: 50000
-  episodes: 50
+  interval_steps: 100000
+  episodes: 100
   num_envs: 8
 checkpoint:
   interval_steps: 50000
