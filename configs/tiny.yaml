@@ -11,6 +11,13 @@ model:
     kernel_sizes: [3, 3]
     strides: [2, 2]
     out_dim: 16
+data:                        # the standard default dataset (the one the sim tests and CI generate), not cpu's
+  max_start_distance: null
+  sizes:
+    train: [40, 50]
+    val_seen: [10, 100]
+    val_seen_synonyms: [10, 100]
+    val_unseen: [10, 100]
 sim:
   width: 16
   height: 16

@@ -330,3 +330,21 @@ def test_one_token_steps_equal_the_recurrence_fp64(gated, with_starts):
         assert rel(torch.stack(outs, 1), o_ref) < 1e-12 and rel(S, s_ref) < 1e-12
     with pytest.raises(ValueError, match="state"):
         ops.gated_delta_step(q[:, 0], k[:, 0], v[:, 0], None, beta[:, 0], h0[:1])
+
+
+def test_chunked_kernel_under_bf16_autocast_computes_in_fp32():
+    """Autocast must not reach inside the kernel (its matmuls would run in bf16 and clash with the lean
+    forward's fp32 buffers): under autocast it gives the fp32 result, gradients included."""
+    torch.manual_seed(0)
+    B, T, H, K, V = 2, 70, 2, 16, 8
+    q, k, v = torch.randn(B, T, H, K), F.normalize(torch.randn(B, T, H, K), dim=-1), torch.randn(B, T, H, V)
+    g, beta = -torch.rand(B, T, H) * 0.1, torch.rand(B, T, H)
+    leaves = [x.requires_grad_() for x in (q, k, v, g, beta)]
+    o_ref, _ = ops.chunk_gated_delta_rule(*leaves)
+    grads_ref = torch.autograd.grad(o_ref.square().sum(), leaves)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        o, _ = ops.chunk_gated_delta_rule(*leaves)
+    assert o.dtype == torch.float32
+    torch.testing.assert_close(o, o_ref)
+    for a, b in zip(torch.autograd.grad(o.square().sum(), leaves), grads_ref):
+        torch.testing.assert_close(a, b)

@@ -106,6 +106,14 @@ def chunk_gated_delta_rule(q: Tensor, k: Tensor, v: Tensor, g: Tensor | None, be
 
 
 def _chunk_torch(q, k, v, g, beta, scale, initial_state, episode_start, chunk_size, memory_lean=True):
+    # The kernel computes in its work dtype (fp32 at least) whatever autocast says: bf16 autocast would
+    # otherwise run its matmuls in bf16 (the decayed states and the UT inverse need fp32) and clash with
+    # the fp32 buffers the lean forward writes into. Callers get the input dtype back.
+    with torch.autocast(q.device.type, enabled=False):
+        return _chunk_torch_fp(q, k, v, g, beta, scale, initial_state, episode_start, chunk_size, memory_lean)
+
+
+def _chunk_torch_fp(q, k, v, g, beta, scale, initial_state, episode_start, chunk_size, memory_lean=True):
     B, T, H, K = q.shape
     V = v.shape[-1]
     out_dtype, dt = q.dtype, _work_dtype(q)
@@ -347,6 +355,11 @@ class _LeanChunk(torch.autograd.Function):
     @staticmethod
     @torch.autograd.function.once_differentiable
     def backward(ctx, dO, dS):
+        with torch.autocast(dO.device.type if dO is not None else dS.device.type, enabled=False):
+            return _LeanChunk._backward(ctx, dO, dS)
+
+    @staticmethod
+    def _backward(ctx, dO, dS):
         qc, kc, vc, gc, bc, states, vn, *rest = ctx.saved_tensors
         kept, masks = dict(zip(ctx.kept, rest[:len(ctx.kept)])), rest[len(ctx.kept):]
         N, group = qc.shape[0], ctx.group
