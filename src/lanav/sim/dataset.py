@@ -394,6 +394,7 @@ class EpisodeDataset:
                 self._file_of.setdefault(e.scene_id, f)
                 self._by_scene.setdefault(e.scene_id, []).append(e)
         self._homes: dict[str, Home] = {}
+        self.dropped = 0   # episodes a ``within`` filter left out (0 for a whole split)
         if validate_geometry:
             self.check_geometry()
 
@@ -460,8 +461,6 @@ class EpisodeDataset:
         view.episodes = kept
         view.dropped = len(self.episodes) - len(kept)
         return view
-
-    dropped: int = 0   # episodes a ``within`` filter removed (0 for a whole split)
 
     def check_geometry(self) -> None:
         """Build every home and check every episode against it (DatasetError on the first problem)."""
