@@ -38,17 +38,17 @@ STEPS: tuple[str, ...] = ("train_main", "eval_main", "distance", "memory", "cont
 
 @dataclass
 class StudyConfig:
-    """What the study runs. Defaults: the ``cpu`` preset, sized for ~2 hours on 2 CPU cores."""
+    """What the study runs. Defaults: the ``cpu`` preset (its short-episode data), sized for ~2 hours on 2 CPU cores."""
 
     out: str = "study"
     preset: str = "cpu"
     overrides: list[str] = field(default_factory=list)        # key=value for every training run
     backbones: tuple[str, ...] = paper.BACKBONE_ORDER
     seeds: tuple[int, ...] = (0, 1)
-    train_steps: int = 40_000             # DAgger env steps per training run
+    train_steps: int = 100_000            # DAgger env steps per training run
     ppo_steps: int = 0                    # PPO env steps per run after DAgger (0: DAgger only)
     eval_episodes: int = 30               # per split (the first N of each split: every policy sees the same ones)
-    eval_num_envs: int = 8
+    eval_num_envs: int = 30               # one batched env per split: acting is batched, ~1.7x the rate of 8
     eval_max_steps: int | None = None     # None: the preset's episode cap
     memory_l: tuple[int, int] = (1, 100)  # Transformer windows compared at the same budget and rollout length
     context_backbones: tuple[str, ...] = ("transformer", "wsla")
@@ -63,6 +63,7 @@ class StudyConfig:
     steps: tuple[str, ...] = STEPS        # which steps to run
     progress: bool = True
     html: bool = True
+    jobs: int = 2                         # training runs / evaluations in parallel processes (each uses one core)
 
     def __post_init__(self) -> None:
         bad = [s for s in self.steps if s not in STEPS]
@@ -70,6 +71,8 @@ class StudyConfig:
             raise ValueError(f"unknown study step(s) {bad}; steps: {', '.join(STEPS)}")
         if not self.seeds:
             raise ValueError("the study needs at least one seed")
+        if self.jobs < 1:
+            raise ValueError(f"jobs must be >= 1, got {self.jobs}")
         from lanav.backbones import BACKBONES
 
         badb = [b for b in self.backbones if b not in BACKBONES]
@@ -83,7 +86,7 @@ def smoke_config(out: str) -> StudyConfig:
                        eval_num_envs=2, eval_max_steps=20, memory_l=(1, 4), context_backbones=("transformer", "wsla"),
                        context_l_train=(4,), context_l_test=(2, 8), context_episodes=1, ablation_expand=2,
                        transfer_finetune_steps=16, transfer_episodes=2, trajectories=1, video=True, html=True,
-                       progress=False)
+                       progress=False, jobs=1)
 
 
 class Study:
@@ -124,25 +127,34 @@ class Study:
         eps += 4 * c.transfer_episodes * ("transfer" in on)
         return {"training_runs": runs, "training_env_steps": steps, "eval_episodes": eps}
 
-    def dataset_root(self, style: str) -> str | None:
+    def dataset_root(self, style: str, full: bool = False) -> str | None:
         """The dataset of ``style`` pinned for the whole study (recorded in study.json at first use):
         every run and every evaluation of the study sees the same episodes, even if the default
-        dataset's cache key changes meanwhile. None when tests inject their own datasets."""
+        dataset's cache key changes meanwhile. It is the preset's own data (for the cpu preset the
+        short 1-3 m episodes its budget learns on); ``full``: the standard embedded benchmark with
+        OVON's 1-30 m episodes (for the distance bins). None when tests inject their own datasets."""
         if self.datasets is not None:
             return None
         roots = self.state.setdefault("dataset_roots", {})
-        if style not in roots:
-            from lanav.sim.dataset import default_dataset
+        key = f"{style}-full" if full else style
+        if key not in roots:
+            from dataclasses import replace
 
-            roots[style] = str(default_dataset(style=style))
+            from lanav.config import DataConfig
+            from lanav.sim.dataset import dataset_from_config
+
+            base = self.base_config().data
+            data = DataConfig(style=style) if full else \
+                replace(base, style=style, root=base.root if style == base.style else None)
+            roots[key] = str(dataset_from_config(data, "val_seen", progress=self.cfg.progress).root)
             self._save()
-        return roots[style]
+        return roots[key]
 
     def run(self) -> Path:
         mine = json.loads(json.dumps(asdict(self.cfg), default=str))
         old = self.state.get("config")
         if old is not None and tuple(self.cfg.steps) != ("report",):
-            free = ("steps", "progress", "html", "out")
+            free = ("steps", "progress", "html", "out", "jobs")
             diff = sorted(k for k in set(old) | set(mine) if k not in free and old.get(k) != mine.get(k))
             if diff:
                 raise ValueError(f"{str(self.out)!r} holds a study with other settings ({', '.join(diff)}); "
@@ -183,12 +195,9 @@ class Study:
         if rollout_length is not None:
             cfg.rollout.length = int(rollout_length)
         cfg.seed = int(seed)
-        # the paper's analyses (distance bins up to 15 m+, context scaling, memory) need OVON's full
-        # 1-30 m episodes, so the study uses the standard default dataset even where the preset
-        # trains on a short-episode one (the cpu preset's main job)
-        cfg.data.max_start_distance = None
-        cfg.data.sizes = {}
-        cfg.data.root = self.dataset_root("default")
+        # the preset's data (cpu: 1-3 m episodes; on OVON's 1-30 m ones the CPU budget does not beat
+        # random, README "Main job results"), pinned; the distance step adds the full-range episodes
+        cfg.data.root = self.dataset_root(cfg.data.style)
         cfg.dagger.total_steps = int(self.cfg.train_steps)
         cfg.ppo.total_steps = int(self.cfg.ppo_steps)
         cfg.stages = ["dagger"] + (["ppo"] if self.cfg.ppo_steps > 0 else [])
@@ -199,43 +208,108 @@ class Study:
 
     def train(self, name: str, cfg: Any) -> str:
         """Train (or resume, or skip when finished) the run ``name``; returns its checkpoint root."""
-        from lanav.train.trainer import Trainer
-
         d = self.out / "runs" / name
-        root = d / "checkpoints"
-        done = d / "train_done.json"
-        if done.exists():
-            return str(root)
-        cfg.out_dir = str(d)
-        self.log(f"train {name}: {cfg.model.backbone} l={cfg.model.context_length} seed={cfg.seed} "
-                 f"dagger {cfg.dagger.total_steps} + ppo {cfg.ppo.total_steps} steps")
-        kw = {"make_env": self.make_train_env} if self.make_train_env is not None else {}
-        t = time.perf_counter()
-        trainer = Trainer(cfg, out_dir=d, **kw)
-        try:
-            trainer.run(resume=(root / "latest.json").exists())
-        finally:
-            trainer.close()
-        done.write_text(json.dumps({"seconds": time.perf_counter() - t}))
-        return str(root)
+        if not (d / "train_done.json").exists():
+            self.log(f"train {name}: {cfg.model.backbone} l={cfg.model.context_length} seed={cfg.seed} "
+                     f"dagger {cfg.dagger.total_steps} + ppo {cfg.ppo.total_steps} steps")
+        return train_run(d, cfg, self.make_train_env)
 
     def main_l(self) -> int:
         return int(self.base_config().model.context_length)
 
+    # every training run of the study, by step: name -> (what the step records, config)
+    def _main_runs(self) -> dict[str, tuple[dict, Any]]:
+        return {f"{bb}_l{self.main_l()}_s{s}": ({"backbone": bb, "seed": s, "l": self.main_l()}, self.run_config(bb, s))
+                for bb in self.cfg.backbones for s in self.cfg.seeds}
+
+    def _memory_runs(self) -> dict[str, tuple[dict, Any]]:
+        s, rl = self.cfg.seeds[0], int(self.base_config().rollout_length)
+        return {f"transformer_l{l}_T{rl}_s{s}": ({"backbone": "transformer", "seed": s, "l": l},
+                                                  self.run_config("transformer", s, context_length=l, rollout_length=rl))
+                for l in self.cfg.memory_l}
+
+    def _context_runs(self) -> dict[str, tuple[dict, Any]]:
+        s, main = self.cfg.seeds[0], self.main_l()
+        return {f"{bb}_l{l}_s{s}": ({"backbone": bb, "seed": s, "l": l}, self.run_config(bb, s, context_length=l))
+                for bb in self.cfg.context_backbones for l in sorted(set(self.cfg.context_l_train) - {main})}
+
+    def _ablation_variants(self) -> dict[str, dict]:
+        return {"none": {"expand": 1}, "uniform": {"expand": self.cfg.ablation_expand, "weighting": "uniform"}}
+
+    def _ablation_runs(self) -> dict[str, tuple[dict, Any]]:
+        return {f"wsla-{v}_l{self.main_l()}_s{s}": ({"backbone": "wsla", "seed": s, "options": o},
+                                                     self.run_config("wsla", s, backbone_options=o))
+                for v, o in self._ablation_variants().items() for s in self.cfg.seeds}
+
+    def training_plan(self) -> dict[str, Any]:
+        """Every training run the selected steps need (name -> config), the main runs first."""
+        on, plan = set(self.cfg.steps), {}
+        for step, runs in (("train_main", self._main_runs), ("memory", self._memory_runs),
+                           ("context", self._context_runs), ("ablation", self._ablation_runs)):
+            if step in on:
+                plan.update({n: cfg for n, (_, cfg) in runs().items()})
+        return plan
+
+    def train_all(self, plan: dict[str, Any]) -> None:
+        """Train every run of ``plan`` that is not finished, ``cfg.jobs`` at a time in separate processes
+        (each run is single-threaded: two runs on two cores take about the time of one). Tests that
+        inject a training env (not picklable) train in this process."""
+        todo = {n: c for n, c in plan.items() if not (self.out / "runs" / n / "train_done.json").exists()}
+        self.log(f"training: {len(plan) - len(todo)} of {len(plan)} runs finished before, {len(todo)} to go, "
+                 f"{min(self.cfg.jobs, max(len(todo), 1))} at a time")
+        if self.cfg.jobs == 1 or len(todo) < 2 or self.make_train_env is not None:
+            for i, (n, c) in enumerate(todo.items()):
+                self.train(n, c)
+                self.log(f"training: {i + 1}/{len(todo)} runs done")
+            return
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        t0, finished = time.perf_counter(), 0
+        with ProcessPoolExecutor(self.cfg.jobs, mp_context=mp.get_context("spawn")) as pool:
+            futs = {}
+            for n, c in todo.items():
+                c.logging.progress = False        # parallel progress bars would interleave; this log reports
+                futs[pool.submit(train_run, self.out / "runs" / n, c)] = n
+            for f in as_completed(futs):
+                f.result()                        # a failed run fails the study, loudly
+                finished += 1
+                el = time.perf_counter() - t0
+                eta = el / finished * (len(todo) - finished)
+                self.log(f"training: {futs[f]} done; {finished}/{len(todo)} runs, {el / 60:.1f} min so far, "
+                         f"ETA {eta / 60:.1f} min")
+
     def step_train_main(self) -> dict:
-        runs = {}
-        for bb in self.cfg.backbones:
-            for s in self.cfg.seeds:
-                name = f"{bb}_l{self.main_l()}_s{s}"
-                runs[name] = {"backbone": bb, "seed": s, "l": self.main_l(),
-                              "checkpoint": self.train(name, self.run_config(bb, s))}
-        return runs
+        self.train_all(self.training_plan())     # all steps' runs now, in parallel; later steps find them done
+        return {n: {**meta, "checkpoint": self.train(n, cfg)} for n, (meta, cfg) in self._main_runs().items()}
 
     # ------------------------------------------------------------------ evaluation
-    def eval_options(self, episodes: int, splits=VAL_SPLITS, style: str = "default", **kw) -> EvalOptions:
+    def eval_options(self, episodes: int, splits=VAL_SPLITS, style: str = "default", full: bool = False,
+                     **kw) -> EvalOptions:
         return EvalOptions(splits=tuple(splits), num_episodes=episodes, num_envs=self.cfg.eval_num_envs,
                            max_steps=self.cfg.eval_max_steps, progress=self.cfg.progress, style=style,
-                           dataset_root=self.dataset_root(style), **kw)
+                           dataset_root=self.dataset_root(style, full), **kw)
+
+    def evaluate_all(self, jobs: list[tuple[str, EvalOptions, str]]) -> None:
+        """Run the (checkpoint, options, label) evaluations ``cfg.jobs`` at a time in worker processes;
+        their per-episode files then let ``evaluate`` return without running an episode again.
+        Serial (a no-op here) when tests inject environments or datasets."""
+        if self.cfg.jobs == 1 or self.datasets is not None or self.env_factory is not default_env_factory:
+            return
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from dataclasses import replace
+
+        t0, n = time.perf_counter(), 0
+        with ProcessPoolExecutor(self.cfg.jobs, mp_context=mp.get_context("spawn")) as pool:
+            futs = {pool.submit(evaluate_checkpoint, ck, replace(o, progress=False), self.out / "eval", label): label
+                    for ck, o, label in jobs}
+            for f in as_completed(futs):
+                f.result()
+                n += 1
+                el = time.perf_counter() - t0
+                self.log(f"evaluation: {futs[f]} done; {n}/{len(jobs)}, {el / 60:.1f} min so far, "
+                         f"ETA {el / n * (len(jobs) - n) / 60:.1f} min")
 
     def evaluate(self, ck: str, opts: EvalOptions, label: str, hssd: bool = False):
         """evaluate_checkpoint, memoised for this process (the files make it resumable across processes)."""
@@ -251,6 +325,18 @@ class Study:
 
     def step_eval_main(self) -> dict:
         opts = self.eval_options(self.cfg.eval_episodes)
+        # every evaluation of a finished run that later steps need, in parallel now
+        ck = lambda n: str(self.out / "runs" / n / "checkpoints")  # noqa: E731
+        on = set(self.cfg.steps)
+        jobs = [(run["checkpoint"], opts, n) for n, run in self.main_runs().items()]
+        if "distance" in on:
+            full = self.eval_options(self.cfg.eval_episodes, full=True)
+            jobs += [(run["checkpoint"], full, n) for n, run in self.main_runs().items()
+                     if run["backbone"] in ("wsla", "transformer")]
+        for step, runs in (("memory", self._memory_runs), ("ablation", self._ablation_runs)):
+            if step in on:
+                jobs += [(ck(n), opts, n) for n in runs() if (self.out / "runs" / n / "train_done.json").exists()]
+        self.evaluate_all(jobs)
         per = {}
         for name, run in self.main_runs().items():
             r = self.evaluate(run["checkpoint"], opts, name)
@@ -302,7 +388,8 @@ class Study:
         raise KeyError(f"no training run named {name!r}")
 
     def step_distance(self) -> dict:
-        opts = self.eval_options(self.cfg.eval_episodes)
+        # OVON's full 1-30 m episodes (the preset may train on shorter ones): every bin has episodes
+        opts = self.eval_options(self.cfg.eval_episodes, full=True)
         groups = {}
         for bb in ("wsla", "transformer"):
             names = [n for n, run in self.main_runs().items() if run["backbone"] == bb]
@@ -311,20 +398,19 @@ class Study:
             recs = [x for n in names for x in self._records(n, opts)]
             groups[bb] = summarize_bins(recs)
         return {"bins": {bb: {k: v.to_json() for k, v in g.items()} for bb, g in groups.items()},
-                "delta": paired_delta(groups["wsla"], groups["transformer"])}
+                "delta": paired_delta(groups["wsla"], groups["transformer"]),
+                "dataset": opts.dataset_root}
 
     def step_memory(self) -> dict:
-        s = self.cfg.seeds[0]
-        rl = int(self.base_config().rollout_length)
         out, runs = {}, {}
         self._pending = {}
-        for l in self.cfg.memory_l:
-            name = f"transformer_l{l}_T{rl}_s{s}"
-            ck = self.train(name, self.run_config("transformer", s, context_length=l, rollout_length=rl))
-            runs[name] = self._pending[name] = {"backbone": "transformer", "seed": s, "l": l, "checkpoint": ck}
+        for name, (meta, cfg) in self._memory_runs().items():
+            ck = self.train(name, cfg)
+            runs[name] = self._pending[name] = {**meta, "checkpoint": ck}
             r = self.evaluate(ck, self.eval_options(self.cfg.eval_episodes), name)
-            out[str(l)] = {"name": name, "splits": {k: v.to_json() for k, v in r.summaries.items()},
-                           "avg_sr": r.avg[0], "avg_spl": r.avg[1]}
+            out[str(meta["l"])] = {"name": name, "splits": {k: v.to_json() for k, v in r.summaries.items()},
+                                   "avg_sr": r.avg[0], "avg_spl": r.avg[1]}
+        s, rl = self.cfg.seeds[0], int(self.base_config().rollout_length)
         # WSLA trained with the preset's l, evaluated with its memory cut to 1 token (l_test = 1)
         wsla = [n for n, run in self.main_runs().items() if run["backbone"] == "wsla" and run["seed"] == s]
         if wsla:
@@ -340,6 +426,7 @@ class Study:
 
         s = self.cfg.seeds[0]
         main = self.main_l()
+        extra = self._context_runs()
         runs, cks = {}, {}
         self._pending = {}
         for bb in self.cfg.context_backbones:
@@ -352,8 +439,9 @@ class Study:
                     ck = self.main_runs()[names[0]]["checkpoint"]
                 else:
                     name = f"{bb}_l{l}_s{s}"
-                    ck = self.train(name, self.run_config(bb, s, context_length=l))
-                    runs[name] = self._pending[name] = {"backbone": bb, "seed": s, "l": l, "checkpoint": ck}
+                    meta, cfg = extra[name]
+                    ck = self.train(name, cfg)
+                    runs[name] = self._pending[name] = {**meta, "checkpoint": ck}
                 cks[bb][l] = [ck]
         curves = context_sweep(cks, self.cfg.context_l_test, self.eval_options(self.cfg.context_episodes),
                                self.out / "eval", env_factory=self.env_factory, datasets=self.datasets)
@@ -364,16 +452,17 @@ class Study:
 
     def step_ablation(self) -> dict:
         E = self.cfg.ablation_expand
-        variants = {"none": {"expand": 1}, "uniform": {"expand": E, "weighting": "uniform"}}
         opts = self.eval_options(self.cfg.eval_episodes)
+        planned = self._ablation_runs()
         runs, avg = {}, {}
         self._pending = {}
-        for v, o in variants.items():
+        for v in self._ablation_variants():
             srs = []
             for s in self.cfg.seeds:
                 name = f"wsla-{v}_l{self.main_l()}_s{s}"
-                ck = self.train(name, self.run_config("wsla", s, backbone_options=o))
-                runs[name] = self._pending[name] = {"backbone": "wsla", "seed": s, "options": o, "checkpoint": ck}
+                meta, cfg = planned[name]
+                ck = self.train(name, cfg)
+                runs[name] = self._pending[name] = {**meta, "checkpoint": ck}
                 srs.append(self.evaluate(ck, opts, name).avg[0])
             avg[v] = mean_std(srs).to_json()
         learned = [n for n, run in self.main_runs().items() if run["backbone"] == "wsla"]
@@ -461,3 +550,24 @@ class Study:
         path = write_report(self.state, self.out / "report", html=self.cfg.html,
                             elapsed=sum(v for k, v in self.state.get("done", {}).items() if k != "report"))
         return {"path": str(path)}
+
+
+def train_run(d: Path, cfg: Any, make_env: Callable | None = None) -> str:
+    """Train (or resume, or skip when finished) one run into ``d``; returns its checkpoint root.
+    Module-level so that Study.train_all can run it in a worker process."""
+    from lanav.train.trainer import Trainer
+
+    d = Path(d)
+    root, done = d / "checkpoints", d / "train_done.json"
+    if done.exists():
+        return str(root)
+    cfg.out_dir = str(d)
+    kw = {"make_env": make_env} if make_env is not None else {}
+    t = time.perf_counter()
+    trainer = Trainer(cfg, out_dir=d, **kw)
+    try:
+        trainer.run(resume=(root / "latest.json").exists())
+    finally:
+        trainer.close()
+    done.write_text(json.dumps({"seconds": time.perf_counter() - t}))
+    return str(root)

@@ -26,6 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ppo-steps", type=int, default=None, help="PPO env steps per training run after DAgger")
     p.add_argument("--episodes", type=int, default=None, help="evaluation episodes per split")
     p.add_argument("--steps", default=None, help=f"comma-separated steps to run (default all: {','.join(STEPS)})")
+    p.add_argument("--jobs", type=int, default=None, help="training runs / evaluations in parallel processes (default 2)")
     p.add_argument("--report-only", action="store_true", help="only rewrite the report from study.json")
     p.add_argument("--no-html", action="store_true")
     p.add_argument("--quiet", action="store_true")
@@ -54,6 +55,8 @@ def main(args: argparse.Namespace) -> int:
             kw["eval_episodes"] = args.episodes
         if args.steps:
             kw["steps"] = tuple(s.strip() for s in args.steps.split(","))
+        if args.jobs is not None:
+            kw["jobs"] = args.jobs
         if args.report_only:
             kw["steps"] = ("report",)
         if args.overrides:
