@@ -45,7 +45,7 @@ class StudyConfig:
     overrides: list[str] = field(default_factory=list)        # key=value for every training run
     backbones: tuple[str, ...] = paper.BACKBONE_ORDER
     seeds: tuple[int, ...] = (0, 1)
-    train_steps: int = 100_000            # DAgger env steps per training run
+    train_steps: int = 150_000            # DAgger env steps per training run (~4.5 min each on one core)
     ppo_steps: int = 0                    # PPO env steps per run after DAgger (0: DAgger only)
     eval_episodes: int = 30               # per split (the first N of each split: every policy sees the same ones)
     eval_num_envs: int = 30               # one batched env per split: acting is batched, ~1.7x the rate of 8
