@@ -130,3 +130,23 @@ def test_lanav_eval_analyses_on_the_real_benchmark(tmp_path):
     assert (out / "efficiency.png").exists() and (out / "context_scaling.png").exists()
     rec = json.loads((out / "results.json").read_text())
     assert set(rec["context_scaling"]) == {"transformer", "wsla"}
+
+
+def test_eval_defaults_to_the_dataset_the_checkpoints_were_trained_on(tmp_path):
+    """No --dataset: the episodes come from the checkpoints' data config (e.g. the cpu preset's 1-3 m
+    set), the same for every checkpoint of a table; checkpoints trained on different data are refused."""
+    from lanav.sim.dataset import generate_dataset
+
+    roots = {}
+    for name in ("da", "db"):
+        roots[name] = tmp_path / name
+        generate_dataset(roots[name], splits=("val_seen",), sizes={"val_seen": (1, 2)}, seed=len(name))
+    cks = {}
+    for name, data in (("a1", "da"), ("a2", "da"), ("b", "db")):
+        ck = tiny_checkpoint(tmp_path / name)
+        cfg = load_policy(ck).config
+        cfg.data.root = str(roots[data])
+        cks[name] = save_checkpoint(tmp_path / name, model=load_policy(ck).policy, config=cfg, counters={"env_steps": 1})
+    assert eval_cli._trained_dataset([cks["a1"], cks["a2"]], "default") == str(roots["da"])
+    with pytest.raises(ValueError, match="different datasets.*--dataset"):
+        eval_cli._trained_dataset([cks["a1"], cks["b"]], "default")

@@ -37,7 +37,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--context-length", type=int, default=None, help="test-time context length l_test (default: as trained)")
     p.add_argument("--context-mode", choices=("window", "reset"), default="window",
                    help="how a recurrent backbone's memory is bounded to l_test (see lanav.eval.context)")
-    p.add_argument("--dataset", default=None, help="dataset root (default: the embedded benchmark)")
+    p.add_argument("--dataset", default=None,
+                   help="dataset root (default: the episodes the checkpoints were trained on, from their config: "
+                        "e.g. the cpu preset's 1-3 m version of the embedded benchmark)")
     p.add_argument("--style", default="default", help="embedded dataset style: default | hssd")
     p.add_argument("--max-steps", type=int, default=None, help="episode step cap (default: the checkpoint's, 500)")
     p.add_argument("--sliding", action="store_true", default=None, help="allow sliding along walls (OVON eval: off)")
@@ -105,12 +107,13 @@ def main(args: argparse.Namespace) -> int:
             if len(set(names.values())) != 1:
                 raise ValueError("--seeds: checkpoints of one mean ± std row must share a backbone; got "
                                  + ", ".join(f"{c}: {b}" for c, b in names.items()))
+        dataset = args.dataset or _trained_dataset(args.checkpoints, args.style)
     except (ValueError, FileNotFoundError) as e:
         print(f"lanav eval: error: {e}", file=sys.stderr)
         return 2
     opts = EvalOptions(splits=splits, num_episodes=n_ep, num_envs=args.num_envs, deterministic=args.deterministic,
                        context_length=args.context_length, context_mode=args.context_mode, seed=args.seed,
-                       dataset_root=args.dataset, style=args.style, sliding=args.sliding, max_steps=args.max_steps,
+                       dataset_root=dataset, style=args.style, sliding=args.sliding, max_steps=args.max_steps,
                        progress=not args.quiet, fresh=args.fresh, device=args.device)
     results = []
     for ck, lab in zip(args.checkpoints, labels):
@@ -163,6 +166,19 @@ def main(args: argparse.Namespace) -> int:
     print("\n".join(md))
     print(f"\nwrote {out / 'results.md'} and {out / 'results.json'}")
     return 0
+
+
+def _trained_dataset(checkpoints, style: str) -> str:
+    """The dataset (in ``style``) that the checkpoints' configs name; they must agree: policies compared
+    in one table are evaluated on the same episodes."""
+    from lanav.eval.loading import load_config
+    from lanav.sim.dataset import config_dataset_root
+
+    roots = {c: str(config_dataset_root(load_config(c).data, style)) for c in checkpoints}
+    if len(set(roots.values())) > 1:
+        raise ValueError("the checkpoints were trained on different datasets; name the one to evaluate on with "
+                         "--dataset: " + ", ".join(f"{c}: {r}" for c, r in roots.items()))
+    return next(iter(roots.values()))
 
 
 # ---------------------------------------------------------------------------- the other analyses
@@ -248,7 +264,8 @@ def _finetune(args, opts, results, out: Path, report: dict) -> list[str]:
     split = opts.splits[0]
     table: dict[str, dict] = {"zero_shot": {}, "finetune": {}}
     for r in results:
-        root = finetune(r.path, out / "finetune" / r.label, args.finetune_steps, style=opts.style)
+        root = finetune(r.path, out / "finetune" / r.label, args.finetune_steps, style=opts.style,
+                        dataset_root=opts.dataset_root)
         ft = evaluate_checkpoint(root, opts, out, label=f"{r.label}-ft")
         table["zero_shot"][r.backbone] = r.summaries[split]
         table["finetune"][r.backbone] = ft.summaries[split]

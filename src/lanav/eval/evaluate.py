@@ -33,7 +33,7 @@ class EvalOptions:
     context_length: int | None = None    # l_test (see lanav.eval.context); None: as trained
     context_mode: str = "window"         # recurrent backbones: "window" (exact) or "reset"
     seed: int = 0
-    dataset_root: str | None = None      # None: the embedded default dataset of ``style``
+    dataset_root: str | None = None      # None: the data the checkpoint was trained on, in ``style``
     style: str = "default"
     sliding: bool | None = None          # None: OVON's eval (no sliding)
     max_steps: int | None = None         # None: the checkpoint's sim config (500)
@@ -137,6 +137,12 @@ def evaluate_checkpoint(path: str | Path, options: EvalOptions, out_dir: str | P
 
     splits = validate_splits(options.splits)
     loaded = load_policy(path, options.context_length, options.device)
+    if options.dataset_root is None and datasets is None:
+        from dataclasses import replace
+
+        from lanav.sim.dataset import config_dataset_root
+
+        options = replace(options, dataset_root=str(config_dataset_root(loaded.config.data, options.style)))
     sim = eval_sim_config(loaded.config, options.sliding, options.max_steps)
     label = label or default_label(path)
     d = None

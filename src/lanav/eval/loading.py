@@ -22,17 +22,28 @@ class LoadedPolicy:
     counters: dict
 
 
-def load_policy(path: str | Path, context_length: int | None = None, device: str = "cpu") -> LoadedPolicy:
-    """Load a trained policy. For a Transformer, ``context_length`` (l_test) rebuilds it with that window."""
+def _checkpoint_and_config(path: str | Path) -> tuple[Any, Any]:
     from lanav.config import config_from_dict
-    from lanav.policy import LANavPolicy
-    from lanav.train.checkpoint import load_checkpoint, load_weights
+    from lanav.train.checkpoint import load_checkpoint
 
     ck = load_checkpoint(path)
     if not ck.config:
         raise ValueError(f"checkpoint {str(ck.path)!r} has no config: evaluation needs the resolved config the "
-                         "trainer saves (model.backbone, dims, encoders, sim camera)")
-    cfg = config_from_dict(ck.config) if isinstance(ck.config, dict) else ck.config
+                         "trainer saves (model.backbone, dims, encoders, sim camera, data)")
+    return ck, config_from_dict(ck.config) if isinstance(ck.config, dict) else ck.config
+
+
+def load_config(path: str | Path) -> Any:
+    """The resolved ``lanav.config.Config`` a checkpoint was trained with (no policy is built)."""
+    return _checkpoint_and_config(path)[1]
+
+
+def load_policy(path: str | Path, context_length: int | None = None, device: str = "cpu") -> LoadedPolicy:
+    """Load a trained policy. For a Transformer, ``context_length`` (l_test) rebuilds it with that window."""
+    from lanav.policy import LANavPolicy
+    from lanav.train.checkpoint import load_weights
+
+    ck, cfg = _checkpoint_and_config(path)
     trained_l = int(cfg.model.context_length)
     policy = LANavPolicy(cfg.model, device=device)
     load_weights(policy, ck)          # checks backbone, state kind and shapes against the file

@@ -138,15 +138,11 @@ class Study:
         roots = self.state.setdefault("dataset_roots", {})
         key = f"{style}-full" if full else style
         if key not in roots:
-            from dataclasses import replace
-
             from lanav.config import DataConfig
-            from lanav.sim.dataset import dataset_from_config
+            from lanav.sim.dataset import config_dataset_root
 
-            base = self.base_config().data
-            data = DataConfig(style=style) if full else \
-                replace(base, style=style, root=base.root if style == base.style else None)
-            roots[key] = str(dataset_from_config(data, "val_seen", progress=self.cfg.progress).root)
+            data = DataConfig(style=style) if full else self.base_config().data
+            roots[key] = str(config_dataset_root(data, style, progress=self.cfg.progress))
             self._save()
         return roots[key]
 

@@ -29,12 +29,14 @@ first built (``home()``), or for all scenes with ``validate_geometry=True`` / :m
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import copy
 import gzip
 import hashlib
 import json
 import os
 import shutil
+import sys
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict
@@ -480,6 +482,20 @@ def dataset_from_config(data, split: str, progress: bool = False) -> "EpisodeDat
     root = default_dataset(data.root, style=data.style, sizes=sizes or None, progress=progress,
                            max_geodesic=data.max_start_distance)
     return EpisodeDataset(root, split).within(data.max_start_distance)
+
+
+def config_dataset_root(data, style: str | None = None, progress: bool = False) -> Path:
+    """The dataset folder a ``DataConfig`` names, in generator ``style`` (default: its own): its
+    ``root`` (same style only), else the embedded default generated with its ``sizes`` and
+    ``max_start_distance`` (deterministic: the same config always gives the same episodes). This is
+    how an evaluation finds the episodes a checkpoint was trained on."""
+    style = style or data.style
+    root = data.root if style == data.style else None
+    if root is not None and not Path(root).exists():
+        print(f"lanav: dataset {root} of the config does not exist here; using the embedded default dataset "
+              f"generated with the same settings", file=sys.stderr)
+        root = None
+    return dataset_from_config(dataclasses.replace(data, style=style, root=root), "val_seen", progress=progress).root
 
 
 # ----------------------------------------------------------------------------- default dataset
