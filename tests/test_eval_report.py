@@ -57,3 +57,17 @@ def test_paper_numbers_consistent():
     for b, d in paper.DISTANCE.items():
         assert d["delta"][0] == pytest.approx(d["wsla"][0] - d["transformer"][0], abs=0.011)
     assert paper.WSLA_ABLATION["learned"] == paper.TABLE1["wsla"]["avg"][0]
+
+
+def test_memory_verdict_needs_two_standard_errors():
+    from lanav.eval.report import memory_verdict
+
+    def res(sr, n=30):
+        return {"splits": {sp: {"n": n, "sr": sr} for sp in ("val_seen", "val_seen_synonyms", "val_unseen")}}
+
+    # 90 episodes each: 10 % vs 30 % is a 20-point gap with s.e. ~5.8 -> clear
+    assert "clearly better" in memory_verdict(res(10.0), res(30.0), 1, 100)
+    # 10 % vs 13.3 %: s.e. ~4.8 -> not clear
+    assert "not clearly" in memory_verdict(res(10.0), res(13.3), 1, 100)
+    v = memory_verdict(res(20.0), res(10.0), 1, 100)
+    assert "not better" in v and "-10.0 points" in v

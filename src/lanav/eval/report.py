@@ -9,6 +9,7 @@ not say. Small budgets give noisy numbers: the episode counts are printed with e
 from __future__ import annotations
 
 import html as html_lib
+import json
 import math
 from pathlib import Path
 from typing import Any, Mapping
@@ -32,12 +33,25 @@ def _section_setup(state: Mapping, elapsed: float | None) -> list[str]:
                  ["training per run", f"DAgger {c.get('train_steps')} + PPO {c.get('ppo_steps')} env steps",
                   f"DAgger {pb['dagger_steps'] / 1e6:.0f}M + PPO {pb['ppo_steps'] / 1e6:.0f}M steps"],
                  ["seeds", ", ".join(str(s) for s in c.get("seeds", [])), str(pb["seeds"])],
+                 ["episodes", _data_text(state), "HM3D-OVON: 1-30 m"],
                  ["episodes per split", str(c.get("eval_episodes")), "~3,000"],
                  ["wall time", f"{elapsed / 60:.1f} min" if elapsed else "-", "8 x A100"],
              ]), "",
              "Paper numbers are from HM3D-OVON at the paper's budget; ours are from the embedded benchmark at a CPU budget "
              "several orders of magnitude smaller. Compare orderings and trends, not absolute values.", ""]
     return lines
+
+
+def _data_text(state: Mapping) -> str:
+    """Which episodes the study trained and evaluated on (from the pinned datasets' generation.json)."""
+    out = []
+    for key, root in (state.get("dataset_roots") or {}).items():
+        meta = Path(root) / "generation.json"
+        d = json.loads(meta.read_text()).get("max_geodesic") if meta.exists() else None
+        where = {"default": "training and evaluation", "hssd": "transfer",
+                 "default-full": "distance bins"}.get(key, key)
+        out.append(f"{where}: {key.replace('-full', '')} homes, starts 1-{d:g} m" if d else f"{where}: {Path(root).name}")
+    return "; ".join(out) or "-"
 
 
 def _section_table1(res: Mapping) -> list[str]:
@@ -80,9 +94,15 @@ def _section_distance(res: Mapping) -> list[str]:
     b = {k: summary_from_json(v) for k, v in res["bins"]["transformer"].items()}
     pos = sum(1 for k in a if a[k].n and b[k].n and a[k].sr > b[k].sr)
     filled = sum(1 for k in a if a[k].n and b[k].n)
+    where = "OVON's full 1-30 m episodes (the standard embedded benchmark)" if res.get("dataset") else "the study's episodes"
     return ["## Distance-stratified evaluation (pooled over seeds and splits; Δ = WSLA - Transformer)", "",
+            f"On {where}: the same checkpoints as Table 1, {_n_pooled(res)} episodes per backbone.", "",
             distance_table("wsla", a, "transformer", b), "",
             f"WSLA's SR is higher in {pos} of the {filled} bins with episodes (the paper: 3 of 3, with Δ growing with distance).", ""]
+
+
+def _n_pooled(res: Mapping) -> str:
+    return str(sum(v.get("n", 0) for v in res["bins"]["wsla"].values()))
 
 
 def _section_memory(res: Mapping) -> list[str]:
@@ -98,12 +118,29 @@ def _section_memory(res: Mapping) -> list[str]:
              markdown_table(["Policy", "Avg SR", "Avg SPL"], rows), ""]
     if len(ls) == 2:
         lo, hi = sorted(ls, key=int)
-        d = r[hi]["avg_sr"] - r[lo]["avg_sr"]
-        verdict = "higher than" if d > 0 else "equal to" if d == 0 else "lower than"
-        lines.append(f"Avg SR with l = {hi} is {verdict} with l = {lo} ({d:+.1f} points); "
-                     "the issue expects the memoryless policy to be clearly worse.")
-        lines.append("")
+        lines += [memory_verdict(r[lo], r[hi], lo, hi), ""]
     return lines
+
+
+def memory_verdict(lo: Mapping, hi: Mapping, l_lo, l_hi) -> str:
+    """Does the longer memory clearly beat the shorter one? "Clearly": the SR difference over all their
+    episodes exceeds two standard errors (two independent binomial proportions)."""
+    def pooled(r):
+        n = sum(v["n"] for v in r["splits"].values())
+        k = sum(v["n"] * v["sr"] / 100 for v in r["splits"].values())
+        return n, k / n if n else math.nan
+
+    (n1, p1), (n2, p2) = pooled(lo), pooled(hi)
+    d = 100 * (p2 - p1)
+    se = 100 * math.sqrt(max(p1 * (1 - p1) / max(n1, 1) + p2 * (1 - p2) / max(n2, 1), 0.0))
+    if d > 2 * se and d > 0:
+        how = "clearly better: memory matters on this benchmark"
+    elif d > 0:
+        how = "better, but within two standard errors: not clearly"
+    else:
+        how = "not better: at this budget the benchmark does not show that memory matters"
+    return (f"SR over all {n2} episodes with l = {l_hi}: {100 * p2:.1f} %; with l = {l_lo}: {100 * p1:.1f} % "
+            f"({d:+.1f} points, standard error {se:.1f}): l = {l_hi} is {how}.")
 
 
 def _section_context(res: Mapping) -> list[str]:
