@@ -14,7 +14,10 @@ trainer (the default dataset is generated first if needed, outside the timing). 
 steps/s, and shares of the iteration in simulation (env.step), the expert (DAgger labels), encoders
 (encode_obs: text cache, frozen features), policy forward while acting, and in the update the
 forward (backbone.forward over [rows, l], the chunked form), backward, gradient all-reduce and
-optimiser. The target is simulation < 20% of an iteration.
+optimiser. The target is simulation < 20% of an iteration. Homes and the training split's goal
+distance fields are built before the timing (``--cold-fields``: not the fields), because a run pays
+for each once and then finds them cached, while a few timed updates would charge those one-time
+first-use misses to every iteration.
 """
 
 from __future__ import annotations
@@ -40,8 +43,21 @@ CASES = {
 PHASES = ("sim", "expert", "encoders", "act", "forward", "backward", "allreduce", "optimizer")
 
 
+def warm_goal_fields(ds) -> dict:
+    """Compute the goal distance field of every (home, goal) of the training split now, as a run does
+    once (they stay in the simulator's cache: ~1.2k fields, ~125 MB for the cpu preset's split) and not
+    per step: a few timed updates would otherwise charge the run's one-time misses to every iteration."""
+    from lanav.sim.metrics import goal_targets
+    from lanav.sim.vector_env import GOAL_FIELDS
+
+    t, before = time.perf_counter(), GOAL_FIELDS.computed
+    for ep in ds.episodes:
+        GOAL_FIELDS.get(ds.home(ep.scene_id), ep, goal_targets(ep))
+    return {"fields": GOAL_FIELDS.computed - before, "seconds": time.perf_counter() - t}
+
+
 def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: int, fake_env: bool,
-             bf16: bool, backbone: str) -> dict:
+             bf16: bool, backbone: str, warm_fields: bool = True) -> dict:
     from lanav.config import load_config
     from lanav.train.trainer import Trainer
 
@@ -60,6 +76,7 @@ def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: 
         ds = getattr(tr.env, "dataset", None)
         for sid in getattr(ds, "scene_ids", []):   # build every home now: lazy loading is not per-step sim cost
             ds.home(sid)
+        fields = warm_goal_fields(ds) if warm_fields and ds is not None else {"fields": 0, "seconds": 0.0}
         opt = tr.make_optimizer(stage)
         n_updates = tr.stage_updates(stage)
         tr._start_segment(0, 0)
@@ -79,7 +96,8 @@ def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: 
            "d_model": cfg.model.d_model, "n_layers": cfg.model.n_layers, "resolution": f"{cfg.sim.width}x{cfg.sim.height}",
            "updates": updates, "env_steps": steps, "seconds": total, "steps_per_s": steps / total,
            "cpu_seconds": cpu, "steps_per_cpu_s": steps / cpu,
-           "params": sum(p.numel() for p in tr.policy.parameters() if p.requires_grad), "fake_env": fake_env}
+           "params": sum(p.numel() for p in tr.policy.parameters() if p.requires_grad), "fake_env": fake_env,
+           "warm_fields": warm_fields, "field_warmup": fields}
     for k in PHASES:
         row[f"share_{k}"] = t.get(k, 0.0) / total
     row["share_other"] = 1.0 - sum(row[f"share_{k}"] for k in PHASES)
@@ -150,6 +168,8 @@ def main(argv=None) -> int:
     ap.add_argument("--backbone", default="wsla")
     ap.add_argument("--bf16", action="store_true", help="also run every case with bf16 autocast")
     ap.add_argument("--fake-env", action="store_true")
+    ap.add_argument("--cold-fields", action="store_true",
+                    help="do not precompute the training split's goal fields (charge first-use misses to the timed updates)")
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: leave the default)")
     ap.add_argument("--json", default="benchmarks/bench_train.json")
     ap.add_argument("--bf16-curve", type=int, default=0, metavar="UPDATES",
@@ -177,7 +197,12 @@ def main(argv=None) -> int:
             for bf16 in ([False, True] if args.bf16 else [False]):
                 print(f"... {name} {stage} bf16={bf16}", file=sys.stderr, flush=True)
                 ov = CASES[name] + ([f"rollout.num_envs={args.envs}"] if args.envs else [])
-                rows.append(run_case(name, ov, stage, args.updates, args.warmup, args.fake_env, bf16, args.backbone))
+                rows.append(run_case(name, ov, stage, args.updates, args.warmup, args.fake_env, bf16, args.backbone,
+                                     warm_fields=not args.cold_fields))
+                fw = rows[-1]["field_warmup"]
+                if fw["fields"]:
+                    print(f"    (goal fields precomputed outside the timing: {fw['fields']} in {fw['seconds']:.1f} s, "
+                          "once per run)", file=sys.stderr)
                 print_table(rows[-1:])
                 write_json(args.json, rows)   # after every case: a long sweep that is stopped keeps its rows
     print()

@@ -1,0 +1,46 @@
+"""benchmarks/bench_train.py: the fake-env smoke path writes its rows, and the goal-field warm-up
+covers every field a training env then needs (so the timed updates see no first-use misses)."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _bench():
+    spec = importlib.util.spec_from_file_location("bench_train", ROOT / "benchmarks" / "bench_train.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_fake_env_smoke_writes_rows(tmp_path):
+    path = tmp_path / "t.json"
+    assert _bench().main(["--fake-env", "--cases", "cpu", "--stages", "ppo", "--updates", "1", "--warmup", "0",
+                          "--envs", "4", "--json", str(path)]) == 0
+    rows = json.loads(path.read_text())["rows"]
+    assert [(r["case"], r["stage"]) for r in rows] == [("cpu", "ppo")]
+    r = rows[0]
+    assert r["env_steps"] == r["num_envs"] * r["rollout_length"] and r["steps_per_s"] > 0
+    assert abs(sum(r[k] for k in r if k.startswith("share_")) - 1.0) < 1e-9
+
+
+def test_goal_field_warmup_leaves_no_misses_for_the_run(tmp_path):
+    from lanav.sim.dataset import EpisodeDataset, generate_dataset
+    from lanav.sim.types import SimConfig
+    from lanav.sim.vector_env import GOAL_FIELDS, OVONVectorEnv
+
+    generate_dataset(tmp_path, splits=("train",), sizes={"train": (2, 6)}, seed=3)
+    ds = EpisodeDataset(tmp_path, "train")
+    w = _bench().warm_goal_fields(ds)
+    assert w["fields"] >= 1 and w["seconds"] >= 0
+    assert _bench().warm_goal_fields(ds)["fields"] == 0          # all cached now
+    before = GOAL_FIELDS.computed
+    env = OVONVectorEnv(ds, num_envs=4, config=SimConfig(width=16, height=16, max_steps=5), seed=0)
+    env.reset()
+    for _ in range(30):                                          # 5-step episodes: several resets per env
+        env.step(np.full(4, 1))
+    assert GOAL_FIELDS.computed == before
