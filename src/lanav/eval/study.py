@@ -5,10 +5,16 @@ skipped when that file already holds it, and every training run and every evalua
 resumable (trainer checkpoints; per-episode JSONL), so an interrupted study continues where it stopped:
 rerun the same command.
 
+Episodes: the preset's own data (the cpu preset: the embedded benchmark with starts 1-3 m from the
+goal, where its budget learns), pinned in study.json; the distance step also uses the standard 1-30 m
+episodes so that every bin is filled. ``jobs`` (default 2) training runs, and then evaluations, run
+at a time in worker processes: each is single-threaded, so two take about the time of one on 2 cores.
+
 Steps (what the paper's Simulation Experiment section needs):
-  train_main   six backbones x seeds with the preset (l = the preset's context length)
+  train_main   six backbones x seeds with the preset (l = the preset's context length); also trains
+               every run that memory / context / ablation need, ``jobs`` at a time
   eval_main    each checkpoint on the three val splits            -> Table 1 (mean ± std over seeds)
-  distance     WSLA vs Transformer per initial-distance bin       -> distance table (pooled over seeds)
+  distance     WSLA vs Transformer per initial-distance bin, 1-30 m episodes -> distance table
   memory       Transformer with l = 1 vs l = 100, same budget and rollout length -> "memory matters"
   context      policies trained with several l_train, evaluated at every l_test -> context-scaling figure
   ablation     WSLA without expansion (E = 1), with uniform weights, with learned weights -> ablation table
