@@ -88,3 +88,33 @@ def test_lanav_study_smoke_real_benchmark(tmp_path):
     assert "Table 1" in text and "Paired trajectories" in text
     assert list((out / "report" / "trajectories").glob("*.png"))
     assert list((out / "report" / "trajectories").glob("*.gif"))
+
+
+def test_parallel_training_and_evaluation_match_serial(tmp_path):
+    """jobs=2 trains and evaluates in worker processes; the checkpoints and the numbers are the ones
+    the serial path gives (same seeds, one thread each)."""
+    from dataclasses import replace
+
+    import torch
+
+    from lanav.train.checkpoint import load_checkpoint
+
+    base = StudyConfig(preset="tiny", backbones=("gru", "wsla"), seeds=(0,), train_steps=16, eval_episodes=2,
+                       eval_num_envs=2, eval_max_steps=10, steps=("train_main", "eval_main"), progress=False,
+                       html=False)
+    res = {}
+    for jobs in (1, 2):
+        out = tmp_path / f"j{jobs}"
+        logs = []
+        Study(replace(base, out=str(out), jobs=jobs), log=logs.append).run()
+        if jobs == 2:
+            assert any("2 at a time" in m for m in logs) and any("evaluation:" in m for m in logs)
+        res[jobs] = json.loads((out / "study.json").read_text())["results"]
+        for bb in ("gru", "wsla"):
+            w = load_checkpoint(out / "runs" / f"{bb}_l8_s0" / "checkpoints").weights
+            res[jobs][bb] = w
+    for bb in ("gru", "wsla"):
+        a, b = res[1][bb], res[2][bb]
+        # same training; the GRU's CPU kernel may round differently in a fresh process (measured: 6e-8)
+        assert a.keys() == b.keys() and all(torch.allclose(a[k], b[k], rtol=0, atol=1e-6) for k in a)
+    assert res[1]["eval_main"]["table1"] == res[2]["eval_main"]["table1"]
