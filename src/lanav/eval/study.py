@@ -268,7 +268,7 @@ class Study:
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         t0, finished = time.perf_counter(), 0
-        with ProcessPoolExecutor(self.cfg.jobs, mp_context=mp.get_context("spawn")) as pool:
+        with ProcessPoolExecutor(self.cfg.jobs, mp_context=mp.get_context("spawn"), initializer=one_thread) as pool:
             futs = {}
             for n, c in todo.items():
                 c.logging.progress = False        # parallel progress bars would interleave; this log reports
@@ -303,7 +303,7 @@ class Study:
         from dataclasses import replace
 
         t0, n = time.perf_counter(), 0
-        with ProcessPoolExecutor(self.cfg.jobs, mp_context=mp.get_context("spawn")) as pool:
+        with ProcessPoolExecutor(self.cfg.jobs, mp_context=mp.get_context("spawn"), initializer=one_thread) as pool:
             futs = {pool.submit(evaluate_checkpoint, ck, replace(o, progress=False), self.out / "eval", label): label
                     for ck, o, label in jobs}
             for f in as_completed(futs):
@@ -552,6 +552,18 @@ class Study:
         path = write_report(self.state, self.out / "report", html=self.cfg.html,
                             elapsed=sum(v for k, v in self.state.get("done", {}).items() if k != "report"))
         return {"path": str(path)}
+
+
+def one_thread() -> None:
+    """Worker-process initializer: one torch and one numba thread. ``jobs`` workers on as many cores
+    must not each start a thread per core (measured: two evaluation workers with two threads each ran
+    ~4x slower than one thread each)."""
+    import torch
+
+    from lanav.train.trainer import limit_numba_threads
+
+    torch.set_num_threads(1)
+    limit_numba_threads()
 
 
 def train_run(d: Path, cfg: Any, make_env: Callable | None = None) -> str:
