@@ -38,7 +38,7 @@ DATA = {sp: FakeDataset.make(sp, 6, seed=i, max_target=10) for i, sp in enumerat
 
 def test_evaluate_checkpoint_writes_and_resumes(tmp_path):
     ck = tiny_checkpoint(tmp_path / "run" / "checkpoints")
-    opts = EvalOptions(num_envs=4, progress=False)
+    opts = EvalOptions(num_envs=4, progress=False, deterministic=True)
     res = evaluate_checkpoint(tmp_path / "run" / "checkpoints", opts, tmp_path / "out", env_factory=factory, datasets=DATA)
     assert res.backbone == "gru" and res.label == "run"
     assert all(res.summaries[sp].n == 6 for sp in DATA)
@@ -51,7 +51,7 @@ def test_evaluate_checkpoint_writes_and_resumes(tmp_path):
     assert again.summaries["val_unseen"].sr == res.summaries["val_unseen"].sr
     # other settings into the same folder are refused
     with pytest.raises(ValueError, match="other settings"):
-        bad = EvalOptions(num_envs=4, progress=False, seed=5)
+        bad = EvalOptions(num_envs=4, progress=False, deterministic=True, seed=5)   # argmax: seed not in the tag
         evaluate_checkpoint(ck, bad, tmp_path / "out", label="run", env_factory=factory, datasets=DATA)
 
 

@@ -31,9 +31,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episodes", default="all", help="episodes per split: a number (the first N) or 'all'")
     p.add_argument("--num-envs", type=int, default=8, help="episodes run in parallel (one batched env)")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--deterministic", dest="deterministic", action="store_true", default=True,
-                   help="argmax actions (default)")
-    g.add_argument("--sampled", dest="deterministic", action="store_false", help="sample actions from the policy")
+    g.add_argument("--deterministic", dest="deterministic", action="store_true", default=False,
+                   help="argmax actions")
+    g.add_argument("--sampled", dest="deterministic", action="store_false",
+                   help="sample actions from the policy, seeded by --seed (default: as habitat-baselines evaluates "
+                        "and as the trainer validates)")
     p.add_argument("--context-length", type=int, default=None, help="test-time context length l_test (default: as trained)")
     p.add_argument("--context-mode", choices=("window", "reset"), default="window",
                    help="how a recurrent backbone's memory is bounded to l_test (see lanav.eval.context)")
@@ -246,11 +248,13 @@ def _trajectories(args, opts, results, out: Path, report: dict) -> list[str]:
     names = (a.label, b.label)
     files = run_paired(PolicyActor(la.policy, opts.context_length if la.backbone != "transformer" else None, opts.context_mode),
                        PolicyActor(lb.policy, opts.context_length if lb.backbone != "transformer" else None, opts.context_mode),
-                       ds, split, keys, sim, out / "trajectories", names=names, num_envs=opts.num_envs)
+                       ds, split, keys, sim, out / "trajectories", names=names, num_envs=opts.num_envs,
+                       deterministic=opts.deterministic, seed=opts.seed)
     md = [f"## Paired trajectories (red: {names[0]}, teal: {names[1]})", ""] + [f"![]({f.relative_to(out)})" for f in files]
     report["trajectories"] = [str(f) for f in files]
     if args.video and keys:
-        g = episode_video(PolicyActor(lb.policy), ds, split, keys[0], sim, out / "trajectories" / f"{b.label}_episode.gif")
+        g = episode_video(PolicyActor(lb.policy), ds, split, keys[0], sim, out / "trajectories" / f"{b.label}_episode.gif",
+                          deterministic=opts.deterministic, seed=opts.seed)
         md += ["", f"[egocentric video]({g.relative_to(out)})"]
         report["video"] = str(g)
     return md + [""]

@@ -29,7 +29,7 @@ class EvalOptions:
     splits: tuple[str, ...] = VAL_SPLITS
     num_episodes: int | None = None      # per split; None: the whole split
     num_envs: int = 8
-    deterministic: bool = True
+    deterministic: bool = False          # sampled actions, as habitat-baselines evaluates (and our trainer)
     context_length: int | None = None    # l_test (see lanav.eval.context); None: as trained
     context_mode: str = "window"         # recurrent backbones: "window" (exact) or "reset"
     seed: int = 0

@@ -35,6 +35,8 @@ def _section_setup(state: Mapping, elapsed: float | None) -> list[str]:
                  ["seeds", ", ".join(str(s) for s in c.get("seeds", [])), str(pb["seeds"])],
                  ["episodes", _data_text(state), "HM3D-OVON: 1-30 m"],
                  ["episodes per split", str(c.get("eval_episodes")), "~3,000"],
+                 ["evaluation actions", "argmax" if c.get("deterministic", True) else "sampled (seeded)",
+                  "sampled (habitat-baselines)"],
                  ["wall time", f"{elapsed / 60:.1f} min" if elapsed else "-", "8 x A100"],
              ]), "",
              "Paper numbers are from HM3D-OVON at the paper's budget; ours are from the embedded benchmark at a CPU budget "

@@ -56,6 +56,7 @@ class StudyConfig:
     eval_episodes: int = 30               # per split (the first N of each split: every policy sees the same ones)
     eval_num_envs: int = 30               # one batched env per split: acting is batched, ~1.7x the rate of 8
     eval_max_steps: int | None = None     # None: the preset's episode cap
+    deterministic: bool = False           # evaluation actions: sampled (habitat-baselines' way) or argmax
     memory_l: tuple[int, int] = (1, 100)  # Transformer windows compared at the same budget and rollout length
     context_backbones: tuple[str, ...] = ("transformer", "wsla")
     context_l_train: tuple[int, ...] = (16, 64)     # in addition to the preset's l (the main runs)
@@ -289,7 +290,7 @@ class Study:
     def eval_options(self, episodes: int, splits=VAL_SPLITS, style: str = "default", full: bool = False,
                      **kw) -> EvalOptions:
         return EvalOptions(splits=tuple(splits), num_episodes=episodes, num_envs=self.cfg.eval_num_envs,
-                           max_steps=self.cfg.eval_max_steps, progress=self.cfg.progress, style=style,
+                           deterministic=self.cfg.deterministic, max_steps=self.cfg.eval_max_steps, progress=self.cfg.progress, style=style,
                            dataset_root=self.dataset_root(style, full), **kw)
 
     def evaluate_all(self, jobs: list[tuple[str, EvalOptions, str]]) -> None:
@@ -520,11 +521,11 @@ class Study:
         sim = eval_sim_config(la.config, max_steps=self.cfg.eval_max_steps)
         rep = self.out / "report"
         files = run_paired(PolicyActor(la.policy), PolicyActor(lb.policy), ds, split, keys, sim, rep / "trajectories",
-                           env_factory=self.env_factory)
+                           env_factory=self.env_factory, deterministic=self.cfg.deterministic, seed=opts.seed)
         out = {"maps": [str(f.relative_to(rep)) for f in files], "episodes": keys}
         if self.cfg.video and keys:
             g = episode_video(PolicyActor(lb.policy), ds, split, keys[0], sim, rep / "trajectories" / "wsla_episode.gif",
-                              env_factory=self.env_factory)
+                              env_factory=self.env_factory, deterministic=self.cfg.deterministic, seed=opts.seed)
             out["video"] = str(g.relative_to(rep))
         return out
 

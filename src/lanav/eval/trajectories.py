@@ -2,7 +2,7 @@
 
 Paper colours (Supplementary S3): red = Transformer (policy A by convention here: the baseline),
 teal = WSLA (policy B), orange circle = the shared start, crosses = each policy's end point (in its
-path colour), yellow = goal view locations. Both policies act deterministically under the same step
+path colour), yellow = goal view locations. Both policies act (argmax, or sampled) under the same step
 cap, from the same start pose and goal.
 
 Episode choice (``pick_episodes``): from both policies' per-episode records, episodes where B succeeds
@@ -94,8 +94,10 @@ def paired_map(home: Any, episode: Any, path_a: np.ndarray, path_b: np.ndarray, 
 
 def run_paired(actor_a: Any, actor_b: Any, dataset: Any, split: str, keys: Sequence[str], sim_config: Any,
                out_dir: str | Path, names: tuple[str, str] = ("Transformer", "WSLA"), num_envs: int = 4,
-               env_factory=default_env_factory, scale: int = 4) -> list[Path]:
-    """Run both policies (deterministic) on the episodes ``keys`` of ``dataset`` and write one PNG each."""
+               env_factory=default_env_factory, scale: int = 4, deterministic: bool = True,
+               seed: int = 0) -> list[Path]:
+    """Run both policies (argmax actions, or sampled with ``seed``) on the episodes ``keys`` of
+    ``dataset`` and write one PNG each."""
     from PIL import Image
 
     by_key = {episode_key(e.scene_id, e.episode_id): e for e in dataset.episodes}
@@ -103,7 +105,8 @@ def run_paired(actor_a: Any, actor_b: Any, dataset: Any, split: str, keys: Seque
     if missing:
         raise ValueError(f"episodes {missing} are not in split {split!r}")
     sub = SubsetDataset(dataset, [by_key[k] for k in keys])
-    rs = RunSettings(num_envs=min(num_envs, len(keys)), deterministic=True, progress=False, record_paths=True)
+    rs = RunSettings(num_envs=min(num_envs, len(keys)), deterministic=deterministic, seed=seed, progress=False,
+                     record_paths=True)
     ra = run_split(actor_a, sub, split, rs, sim_config, env_factory=env_factory)
     rb = run_split(actor_b, sub, split, rs, sim_config, env_factory=env_factory)
     rec_a = {episode_key(r.scene_id, r.episode_id): r for r in ra.records}

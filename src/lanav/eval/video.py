@@ -33,13 +33,13 @@ def write_gif(frames: Sequence[np.ndarray], path: str | Path, caption: str = "",
 
 
 def episode_video(actor: Any, dataset: Any, split: str, key: str, sim_config: Any, path: str | Path,
-                  deterministic: bool = True, env_factory=default_env_factory) -> Path:
+                  deterministic: bool = True, env_factory=default_env_factory, seed: int = 0) -> Path:
     """Run ``actor`` on the one episode ``key`` (scene::episode) and write its egocentric GIF."""
     by_key = {episode_key(e.scene_id, e.episode_id): e for e in dataset.episodes}
     if key not in by_key:
         raise ValueError(f"episode {key!r} is not in split {split!r}")
     ep = by_key[key]
-    rs = RunSettings(num_envs=1, deterministic=deterministic, progress=False, frames_for=(ep.episode_id,))
+    rs = RunSettings(num_envs=1, deterministic=deterministic, seed=seed, progress=False, frames_for=(ep.episode_id,))
     res = run_split(actor, SubsetDataset(dataset, [ep]), split, rs, sim_config, env_factory=env_factory)
     r = res.records[0]
     cap = f"{ep.object_category}: {'success' if r.success > 0 else 'failure'}"
