@@ -46,10 +46,13 @@ def _section_setup(state: Mapping, elapsed: float | None) -> list[str]:
 
 def _data_text(state: Mapping) -> str:
     """Which episodes the study trained and evaluated on (from the pinned datasets' generation.json)."""
+    from lanav.sim.episodes import EpisodeRules
+
     out = []
     for key, root in (state.get("dataset_roots") or {}).items():
         meta = Path(root) / "generation.json"
-        d = json.loads(meta.read_text()).get("max_geodesic") if meta.exists() else None
+        # datasets generated before generation.json recorded it used the generator's default (30 m)
+        d = json.loads(meta.read_text()).get("max_geodesic", EpisodeRules().max_geodesic) if meta.exists() else None
         where = {"default": "training and evaluation", "hssd": "transfer",
                  "default-full": "distance bins"}.get(key, key)
         out.append(f"{where}: {key.replace('-full', '')} homes, starts 1-{d:g} m" if d else f"{where}: {Path(root).name}")
