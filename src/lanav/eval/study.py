@@ -557,8 +557,8 @@ class Study:
 
 def one_thread() -> None:
     """Worker-process initializer: one torch and one numba thread. ``jobs`` workers on as many cores
-    must not each start a thread per core (measured: two evaluation workers with two threads each ran
-    ~4x slower than one thread each)."""
+    must not each start a thread per core (measured: two evaluation workers with two threads each took
+    4.6 min for two checkpoints of the default study, with one thread each ~15 s)."""
     import torch
 
     from lanav.train.trainer import limit_numba_threads
