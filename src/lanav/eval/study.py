@@ -265,22 +265,25 @@ class Study:
                 self.train(n, c)
                 self.log(f"training: {i + 1}/{len(todo)} runs done")
             return
+        for c in todo.values():
+            c.logging.progress = False            # parallel progress bars would interleave; the log reports
+        self._in_workers("training", [(n, train_run, (self.out / "runs" / n, c)) for n, c in todo.items()])
+
+    def _in_workers(self, what: str, tasks: list[tuple[str, Callable, tuple]]) -> None:
+        """Run ``fn(*args)`` of every (label, fn, args), ``cfg.jobs`` at a time in spawned worker processes
+        (one torch and one numba thread each), logging each finish with a count and an ETA. A failed
+        task fails the study, loudly."""
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        t0, finished = time.perf_counter(), 0
+        t0 = time.perf_counter()
         with ProcessPoolExecutor(self.cfg.jobs, mp_context=mp.get_context("spawn"), initializer=one_thread) as pool:
-            futs = {}
-            for n, c in todo.items():
-                c.logging.progress = False        # parallel progress bars would interleave; this log reports
-                futs[pool.submit(train_run, self.out / "runs" / n, c)] = n
-            for f in as_completed(futs):
-                f.result()                        # a failed run fails the study, loudly
-                finished += 1
+            futs = {pool.submit(fn, *args): label for label, fn, args in tasks}
+            for n, f in enumerate(as_completed(futs), 1):
+                f.result()
                 el = time.perf_counter() - t0
-                eta = el / finished * (len(todo) - finished)
-                self.log(f"training: {futs[f]} done; {finished}/{len(todo)} runs, {el / 60:.1f} min so far, "
-                         f"ETA {eta / 60:.1f} min")
+                self.log(f"{what}: {futs[f]} done; {n}/{len(tasks)}, {el / 60:.1f} min so far, "
+                         f"ETA {el / n * (len(tasks) - n) / 60:.1f} min")
 
     def step_train_main(self) -> dict:
         self.train_all(self.training_plan())     # all steps' runs now, in parallel; later steps find them done
@@ -290,8 +293,8 @@ class Study:
     def eval_options(self, episodes: int, splits=VAL_SPLITS, style: str = "default", full: bool = False,
                      **kw) -> EvalOptions:
         return EvalOptions(splits=tuple(splits), num_episodes=episodes, num_envs=self.cfg.eval_num_envs,
-                           deterministic=self.cfg.deterministic, max_steps=self.cfg.eval_max_steps, progress=self.cfg.progress, style=style,
-                           dataset_root=self.dataset_root(style, full), **kw)
+                           deterministic=self.cfg.deterministic, max_steps=self.cfg.eval_max_steps,
+                           progress=self.cfg.progress, style=style, dataset_root=self.dataset_root(style, full), **kw)
 
     def evaluate_all(self, jobs: list[tuple[str, EvalOptions, str]]) -> None:
         """Run the (checkpoint, options, label) evaluations ``cfg.jobs`` at a time in worker processes;
@@ -299,20 +302,10 @@ class Study:
         Serial (a no-op here) when tests inject environments or datasets."""
         if self.cfg.jobs == 1 or self.datasets is not None or self.env_factory is not default_env_factory:
             return
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor, as_completed
         from dataclasses import replace
 
-        t0, n = time.perf_counter(), 0
-        with ProcessPoolExecutor(self.cfg.jobs, mp_context=mp.get_context("spawn"), initializer=one_thread) as pool:
-            futs = {pool.submit(evaluate_checkpoint, ck, replace(o, progress=False), self.out / "eval", label): label
-                    for ck, o, label in jobs}
-            for f in as_completed(futs):
-                f.result()
-                n += 1
-                el = time.perf_counter() - t0
-                self.log(f"evaluation: {futs[f]} done; {n}/{len(jobs)}, {el / 60:.1f} min so far, "
-                         f"ETA {el / n * (len(jobs) - n) / 60:.1f} min")
+        self._in_workers("evaluation", [(label, evaluate_checkpoint, (ck, replace(o, progress=False), self.out / "eval",
+                                                                      label)) for ck, o, label in jobs])
 
     def evaluate(self, ck: str, opts: EvalOptions, label: str, hssd: bool = False):
         """evaluate_checkpoint, memoised for this process (the files make it resumable across processes)."""
