@@ -138,7 +138,7 @@ def memory_verdict(lo: Mapping, hi: Mapping, l_lo, l_hi) -> str:
     (n1, p1), (n2, p2) = pooled(lo), pooled(hi)
     d = 100 * (p2 - p1)
     se = 100 * math.sqrt(max(p1 * (1 - p1) / max(n1, 1) + p2 * (1 - p2) / max(n2, 1), 0.0))
-    if d > 2 * se and d > 0:
+    if d > 2 * se:
         how = "clearly better: memory matters on this benchmark"
     elif d > 0:
         how = "better, but within two standard errors: not clearly"

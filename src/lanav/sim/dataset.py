@@ -29,7 +29,6 @@ first built (``home()``), or for all scenes with ``validate_geometry=True`` / :m
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import copy
 import gzip
 import hashlib
@@ -39,7 +38,7 @@ import shutil
 import sys
 import time
 from collections.abc import Iterable, Sequence
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -475,13 +474,17 @@ def dataset_from_config(data, split: str, progress: bool = False) -> "EpisodeDat
     """The ``split`` a ``lanav.config.DataConfig`` names: ``data.root``, or the default dataset of
     ``data.style`` generated with ``data.sizes`` and ``data.max_start_distance``; episodes starting
     farther than ``data.max_start_distance`` are left out (and counted in ``dropped``)."""
+    return EpisodeDataset(_root_of(data, progress), split).within(data.max_start_distance)
+
+
+def _root_of(data, progress: bool) -> Path:
+    """``data.root``, or the default dataset of ``data.style`` generated with its sizes and max start distance."""
     sizes = {k: tuple(int(x) for x in v) for k, v in (data.sizes or {}).items()}
     for k, v in sizes.items():
         if k not in SPLITS or len(v) != 2 or min(v) < 1:
             raise ValueError(f"data.sizes[{k!r}] must map a split of {SPLITS} to [homes, episodes per home] >= 1, got {list(v)}")
-    root = default_dataset(data.root, style=data.style, sizes=sizes or None, progress=progress,
+    return default_dataset(data.root, style=data.style, sizes=sizes or None, progress=progress,
                            max_geodesic=data.max_start_distance)
-    return EpisodeDataset(root, split).within(data.max_start_distance)
 
 
 def config_dataset_root(data, style: str | None = None, progress: bool = False) -> Path:
@@ -495,7 +498,7 @@ def config_dataset_root(data, style: str | None = None, progress: bool = False) 
         print(f"lanav: dataset {root} of the config does not exist here; using the embedded default dataset "
               f"generated with the same settings", file=sys.stderr)
         root = None
-    return dataset_from_config(dataclasses.replace(data, style=style, root=root), "val_seen", progress=progress).root
+    return _root_of(replace(data, style=style, root=root), progress)
 
 
 # ----------------------------------------------------------------------------- default dataset
