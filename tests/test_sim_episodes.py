@@ -9,7 +9,7 @@ import pytest
 
 from lanav.sim import vocabulary as vocab
 from lanav.sim.episodes import (EpisodeRules, _visible, distance_bin, generate_split, goal_targets, home_seed,
-                                quaternion_yaw, view_fraction)
+                                in_sight, quaternion_yaw, view_fraction)
 from lanav.sim.geodesic import distance_field, sample_field
 from lanav.sim.types import FLOOR, OUTSIDE, WALL, SimConfig
 
@@ -48,7 +48,8 @@ def test_start_rules(splits):
 def test_rejections_are_counted(splits):
     for gen in splits.values():
         st = gen.stats
-        rejected = sum(st[k] for k in ("unreachable", "too_close", "too_far", "low_ratio"))
+        rejected = sum(st[k] for k in ("unreachable", "too_close", "too_far", "low_ratio", "goal_in_sight"))
+        assert st["goal_in_sight"] == 0  # OVON's rules: the goal may be in sight
         assert st["start_samples"] == st["start_candidates"] + rejected
         assert rejected > 0
 
@@ -124,6 +125,25 @@ def _slow_visible(home, k, a, b, mid) -> bool:
         if kind != FLOOR and home.heights[i, j] >= mid and home.bottoms[i, j] <= mid:
             return False
     return True
+
+
+def _start_seen(home, e) -> bool:
+    return bool(in_sight(home, e.goals, np.array([[e.start_position[0], e.start_position[2]]]))[0])
+
+
+def test_in_sight_holds_at_every_view_point(splits):
+    for home, e in list(_all(splits["val_seen_synonyms"]))[:6]:
+        assert in_sight(home, e.goals, goal_targets(e.goals)).all()
+
+
+def test_goal_out_of_sight_rule():
+    rules = EpisodeRules(max_geodesic=8.0, goal_out_of_sight=True)
+    gen = generate_split("val_seen", 2, 20, seed=3, rules=rules)
+    st = gen.stats
+    assert st["episodes"] > 20 and st["goal_in_sight"] > 0
+    rejected = sum(st[k] for k in ("unreachable", "too_close", "too_far", "low_ratio", "goal_in_sight"))
+    assert st["start_samples"] == st["start_candidates"] + rejected
+    assert not any(_start_seen(h, e) for h, e in _all(gen))
 
 
 def test_visibility_matches_slow_reference_on_random_points(splits):

@@ -86,6 +86,7 @@ def test_lanav_study_smoke_real_benchmark(tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     text = (out / "report" / "report.md").read_text()
     assert "Table 1" in text and "Paired trajectories" in text
+    assert "out of sight from the start" in text   # the memory step's start-sight split on real homes
     assert list((out / "report" / "trajectories").glob("*.png"))
     assert list((out / "report" / "trajectories").glob("*.gif"))
 

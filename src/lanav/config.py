@@ -87,6 +87,9 @@ class DataConfig:
     # validation alike; None: OVON's 1-30 m. With ``root`` None the default dataset is generated with
     # this limit (its own cache entry); a given ``root`` is filtered (dropped episodes are counted).
     max_start_distance: Optional[float] = None
+    # Generate the default dataset with no start that sees an instance of its goal (not OVON's rule:
+    # lanav.sim.episodes.EpisodeRules.goal_out_of_sight); ignored when ``root`` is given
+    goal_out_of_sight: bool = False
     # (homes, episodes per home) per split of the generated default dataset, overriding
     # lanav.sim.dataset.DEFAULT_SIZES; ignored when ``root`` is given
     sizes: dict[str, list[int]] = field(default_factory=dict)

@@ -124,7 +124,22 @@ def _section_memory(res: Mapping) -> list[str]:
     if len(ls) == 2:
         lo, hi = sorted(ls, key=int)
         lines += [memory_verdict(r[lo], r[hi], lo, hi), ""]
+    lines += _start_sight_lines({f"Transformer, l = {k}": r[k]["start_sight"] for k in ls if r[k].get("start_sight")})
     return lines
+
+
+def _start_sight_lines(groups: Mapping[str, Mapping]) -> list[str]:
+    """Success split by whether the goal is in sight from the start (lanav.eval.start_sight)."""
+    if not groups:
+        return []
+    first = next(iter(groups.values()))
+    n_in, n_out = first["in_sight"]["episodes"], first["out_of_sight"]["episodes"]
+    rows = [[name, _f(100 * g["in_sight"]["sr"]), _f(100 * g["out_of_sight"]["sr"])] for name, g in groups.items()]
+    share = 100 * n_out / max(n_in + n_out, 1)
+    return [f"Where the goal is out of sight from the start ({n_out} of {n_in + n_out} episodes, {share:.0f} %: no line of "
+            "sight to any instance at any heading) the agent must search, and memory of what it searched helps; "
+            "where it is in sight, turning until it is seen suffices. SR (%) on each:", "",
+            markdown_table(["Policy", f"goal in sight ({n_in})", f"out of sight ({n_out})"], rows), ""]
 
 
 def memory_verdict(lo: Mapping, hi: Mapping, l_lo, l_hi) -> str:

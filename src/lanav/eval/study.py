@@ -397,15 +397,35 @@ class Study:
                 "delta": paired_delta(groups["wsla"], groups["transformer"]),
                 "dataset": opts.dataset_root}
 
+    def start_sight(self, opts: EvalOptions) -> dict[str, bool] | None:
+        """Goal in sight from the start, for every episode of ``opts``' splits (lanav.eval.start_sight);
+        None for injected datasets without homes (test fakes)."""
+        from lanav.eval.evaluate import open_split
+        from lanav.eval.start_sight import start_sight
+
+        out: dict[str, bool] = {}
+        for sp in opts.splits:
+            ds = (self.datasets or {}).get(sp) or open_split(sp, opts.dataset_root, opts.style)
+            if not hasattr(ds, "home"):
+                return None
+            out.update(start_sight(ds))
+        return out
+
     def step_memory(self) -> dict:
+        from lanav.eval.start_sight import by_start_sight
+
         out, runs = {}, {}
         self._pending = {}
+        opts = self.eval_options(self.cfg.eval_episodes)
+        sight = self.start_sight(opts)
         for name, (meta, cfg) in self._memory_runs().items():
             ck = self.train(name, cfg)
             runs[name] = self._pending[name] = {**meta, "checkpoint": ck}
-            r = self.evaluate(ck, self.eval_options(self.cfg.eval_episodes), name)
+            r = self.evaluate(ck, opts, name)
+            recs = [x for sp in opts.splits for x in r.records[sp]]
             out[str(meta["l"])] = {"name": name, "splits": {k: v.to_json() for k, v in r.summaries.items()},
-                                   "avg_sr": r.avg[0], "avg_spl": r.avg[1]}
+                                   "avg_sr": r.avg[0], "avg_spl": r.avg[1],
+                                   "start_sight": None if sight is None else by_start_sight(recs, sight)}
         s, rl = self.cfg.seeds[0], int(self.base_config().rollout_length)
         # WSLA trained with the preset's l, evaluated with its memory cut to 1 token (l_test = 1)
         wsla = [n for n, run in self.main_runs().items() if run["backbone"] == "wsla" and run["seed"] == s]

@@ -484,7 +484,7 @@ def _root_of(data, progress: bool) -> Path:
         if k not in SPLITS or len(v) != 2 or min(v) < 1:
             raise ValueError(f"data.sizes[{k!r}] must map a split of {SPLITS} to [homes, episodes per home] >= 1, got {list(v)}")
     return default_dataset(data.root, style=data.style, sizes=sizes or None, progress=progress,
-                           max_geodesic=data.max_start_distance)
+                           max_geodesic=data.max_start_distance, goal_out_of_sight=data.goal_out_of_sight)
 
 
 def config_dataset_root(data, style: str | None = None, progress: bool = False) -> Path:
@@ -529,15 +529,18 @@ def _source_hash() -> str:
 
 def generate_dataset(root: str | Path, style: str = "default", splits: Iterable[str] = SPLITS, seed: int = 0,
                      sizes: dict[str, tuple[int, int]] | None = None, progress: bool = False, config=None,
-                     max_geodesic: float | None = None) -> dict:
+                     max_geodesic: float | None = None, goal_out_of_sight: bool = False) -> dict:
     """Generate and write ``splits`` under ``root``. Returns per-split statistics (rejections by reason...).
-    ``max_geodesic``: the longest start geodesic distance (metres; default OVON's 30 m)."""
+    ``max_geodesic``: the longest start geodesic distance (metres; default OVON's 30 m);
+    ``goal_out_of_sight``: no start sees an instance of its goal (``EpisodeRules.goal_out_of_sight``)."""
     from lanav.sim.episodes import EpisodeRules, generate_split
     from lanav.sim.types import SimConfig
 
     sizes = {**DEFAULT_SIZES, **(sizes or {})}
     config = config or SimConfig()
-    rules = EpisodeRules() if max_geodesic is None else EpisodeRules(max_geodesic=float(max_geodesic))
+    rules = EpisodeRules(goal_out_of_sight=bool(goal_out_of_sight))
+    if max_geodesic is not None:
+        rules = replace(rules, max_geodesic=float(max_geodesic))
     if not rules.min_geodesic < rules.max_geodesic:
         raise ValueError(f"max_geodesic must exceed the minimum start distance {rules.min_geodesic} m, got {max_geodesic}")
     report = {}
@@ -552,7 +555,7 @@ def generate_dataset(root: str | Path, style: str = "default", splits: Iterable[
         report[split] = {**dict(sorted(gen.stats.items())), "seconds": round(time.time() - t0, 2)}
     Path(root).mkdir(parents=True, exist_ok=True)
     meta = {"style": style, "seed": seed, "sizes": {s: sizes[s] for s in report}, "max_geodesic": rules.max_geodesic,
-            "vocab_hash": vocab.VOCAB_HASH,
+            "goal_out_of_sight": rules.goal_out_of_sight, "vocab_hash": vocab.VOCAB_HASH,
             "stats": report}
     (Path(root) / "generation.json").write_text(json.dumps(meta, indent=1))
     return report
@@ -580,7 +583,7 @@ def _file_lock(path: Path):
 
 def default_dataset(root: str | Path | None = None, style: str = "default", seed: int = 0,
                     sizes: dict[str, tuple[int, int]] | None = None, progress: bool = True,
-                    max_geodesic: float | None = None) -> Path:
+                    max_geodesic: float | None = None, goal_out_of_sight: bool = False) -> Path:
     """The small default dataset, generated on first use into ``root`` (default
     ``$LANAV_CACHE/datasets/<style>-<hash>``, the hash covering the generating code, seed and sizes).
     A given ``root`` that already holds a dataset (ours, or real HM3D-OVON split folders) is returned
@@ -597,6 +600,7 @@ def default_dataset(root: str | Path | None = None, style: str = "default", seed
                              "a dataset into it")
     else:
         parts = [_source_hash(), style, seed, sorted(sizes.items())] + ([] if max_geodesic is None else [float(max_geodesic)])
+        parts += ["goal_out_of_sight"] if goal_out_of_sight else []
         key = hashlib.sha256(json.dumps(parts).encode()).hexdigest()[:12]
         root = vocab.cache_dir() / "datasets" / f"{style}-{key}"
     done = root / "generation.json"
@@ -610,7 +614,8 @@ def default_dataset(root: str | Path | None = None, style: str = "default", seed
             shutil.rmtree(tmp)
         if progress:
             print(f"lanav: generating the default {style!r} dataset into {root} (first use) ...", flush=True)
-        generate_dataset(tmp, style=style, seed=seed, sizes=sizes, progress=progress, max_geodesic=max_geodesic)
+        generate_dataset(tmp, style=style, seed=seed, sizes=sizes, progress=progress, max_geodesic=max_geodesic,
+                         goal_out_of_sight=goal_out_of_sight)
         if root.exists():
             root.rmdir()  # only an empty folder can be here (checked above / a stale cache entry has none)
         os.replace(tmp, root)

@@ -22,7 +22,8 @@ Per home:
 3. **Starts** (``sample_episodes``): random navigable points, with a random heading, accepted when
    the geodesic distance d to the nearest view point of the goal category is finite (same connected
    area: ``unreachable``), 1 m <= d <= 30 m (``too_close`` / ``too_far``) and
-   d / euclidean >= 1.05 (``low_ratio``). Episodes are balanced over the start-distance bins
+   d / euclidean >= 1.05 (``low_ratio``); with ``goal_out_of_sight`` (not OVON's rule) also no line
+   of sight from the start to any instance of the goal category (``goal_in_sight``). Episodes are balanced over the start-distance bins
    0-8 m, 8-15 m, 15 m+ (round robin over bins; when a home has no candidate left in a bin the next
    bin is used and ``bin_unavailable`` is counted) and spread over the goal categories.
 
@@ -65,6 +66,10 @@ class EpisodeRules:
     train_categories_per_home: int = 24
     val_train_categories_per_home: int = 18
     val_unseen_categories_per_home: int = 10
+    # not OVON's: reject starts with a line of sight to any instance of the goal category (at any
+    # heading; the 2D test of the view points), so the agent must search beyond its first look around.
+    # A variant of the benchmark where memory matters (lanav.sim.dataset, data.goal_out_of_sight).
+    goal_out_of_sight: bool = False
 
 
 def split_group(split: str) -> str:
@@ -289,8 +294,20 @@ class _Candidates:
     used: np.ndarray        # [C] bool
 
 
+def in_sight(home: Home, goals: Sequence[Goal], pts: np.ndarray) -> np.ndarray:
+    """bool [C]: which points pts [C, 2] (x, z) have a line of sight to at least one of ``goals``'
+    objects (the view points' test: to the object's centre at its mid-height)."""
+    index = {o.object_id: k for k, o in enumerate(home.objects)}
+    seen = np.zeros(len(pts), bool)
+    for g in goals:
+        k = index[g.object_id]
+        o = home.objects[k]
+        seen |= _visible(home, k, pts, np.asarray(o.center, np.float64), o.elevation + o.height / 2)
+    return seen
+
+
 def _candidates(home: Home, field, targets: np.ndarray, n: int, rng: np.random.Generator, rules: EpisodeRules,
-                stats: Counter) -> _Candidates:
+                stats: Counter, goals: Sequence[Goal] = ()) -> _Candidates:
     from lanav.sim.geodesic import sample_field
 
     nav_i, nav_j = np.nonzero(home.navigable)
@@ -299,6 +316,7 @@ def _candidates(home: Home, field, targets: np.ndarray, n: int, rng: np.random.G
     # jitter inside the cell: any point of a navigable cell is on the navigable area
     jit = rng.uniform(-0.4, 0.4, (n, 2)) * c
     xz = np.stack([(nav_j[pick] + 0.5) * c, (nav_i[pick] + 0.5) * c], 1) + jit
+    seen = in_sight(home, goals, xz) if rules.goal_out_of_sight else np.zeros(n, bool)
     keep, geo_l, euc_l = [], [], []
     for k in range(n):
         g = field[nav_i[pick[k]], nav_j[pick[k]]]
@@ -315,6 +333,8 @@ def _candidates(home: Home, field, targets: np.ndarray, n: int, rng: np.random.G
             stats["too_far"] += 1
         elif g < rules.min_ratio * e:
             stats["low_ratio"] += 1
+        elif seen[k]:
+            stats["goal_in_sight"] += 1
         else:
             keep.append(k)
             geo_l.append(g)
@@ -344,7 +364,7 @@ def sample_episodes(home: Home, scene_id: str, split: str, goals: dict[str, list
     for cat in cats:
         targets = goal_targets(goals[cat])
         field = distance_field(home, targets)
-        pools[cat] = _candidates(home, field, targets, per_cat, rng, rules, stats)
+        pools[cat] = _candidates(home, field, targets, per_cat, rng, rules, stats, goals[cat])
         stats["start_samples"] += per_cat
     nbins = len(DISTANCE_BINS) - 1
     episodes: list[Episode] = []
