@@ -198,6 +198,28 @@ def paired_delta(a: Mapping[str, Summary], b: Mapping[str, Summary]) -> dict[str
     return {k: {"sr": a[k].sr - b[k].sr, "spl": a[k].spl - b[k].spl} for k in a}
 
 
+PAIRED_METRICS: tuple[str, ...] = ("success", "spl", "soft_spl")
+
+
+def paired_episodes(a: Iterable[EpisodeRecord], b: Iterable[EpisodeRecord],
+                    metrics: Sequence[str] = PAIRED_METRICS) -> dict[str, dict[str, float]]:
+    """A - B per episode, over the episodes both ran (matched by split, scene and id): for each metric
+    the mean difference and its standard error (percent points; s.e. = std(d, ddof=1) / sqrt(n)).
+    Pairing removes the spread of episode difficulty, so it detects a smaller difference than two
+    independent proportions. Episodes that only one side ran are an error, not dropped."""
+    ra, rb = {r.key: r for r in a}, {r.key: r for r in b}
+    if set(ra) != set(rb):
+        only = sorted(set(ra) ^ set(rb))
+        raise ValueError(f"paired comparison needs the same episodes on both sides; {len(only)} differ, e.g. {only[:3]}")
+    keys = sorted(ra)
+    out = {}
+    for m in metrics:
+        d = 100.0 * np.array([getattr(ra[k], m) - getattr(rb[k], m) for k in keys], np.float64)
+        se = float(d.std(ddof=1) / math.sqrt(len(d))) if len(d) > 1 else math.nan
+        out[m] = {"diff": float(d.mean()) if len(d) else math.nan, "se": se, "n": len(d)}
+    return out
+
+
 # ---------------------------------------------------------------- JSON round trips (study state -> report)
 def _num(v) -> float:
     return math.nan if v is None else float(v)

@@ -58,6 +58,9 @@ class StudyConfig:
     eval_max_steps: int | None = None     # None: the preset's episode cap
     deterministic: bool = False           # evaluation actions: sampled (habitat-baselines' way) or argmax
     memory_l: tuple[int, int] = (1, 100)  # Transformer windows compared at the same budget and rollout length
+    # DAgger env steps of each memory run (None: train_steps). Longer than the main runs: at 150k steps
+    # neither window has learned enough for memory to show (docs/study, README "Memory matters")
+    memory_train_steps: int | None = 600_000
     context_backbones: tuple[str, ...] = ("transformer", "wsla")
     context_l_train: tuple[int, ...] = (16, 64)     # in addition to the preset's l (the main runs)
     context_l_test: tuple[int, ...] = (8, 32, 128, 500)
@@ -90,7 +93,7 @@ class StudyConfig:
 def smoke_config(out: str) -> StudyConfig:
     """Tiny budgets for the test suite: every step runs, nothing learns."""
     return StudyConfig(out=out, preset="tiny", seeds=(0,), train_steps=32, ppo_steps=0, eval_episodes=2,
-                       eval_num_envs=2, eval_max_steps=20, memory_l=(1, 4), context_backbones=("transformer", "wsla"),
+                       eval_num_envs=2, eval_max_steps=20, memory_l=(1, 4), memory_train_steps=48, context_backbones=("transformer", "wsla"),
                        context_l_train=(4,), context_l_test=(2, 8), context_episodes=1, ablation_expand=2,
                        transfer_finetune_steps=16, transfer_episodes=2, trajectories=1, video=True, html=True,
                        progress=False, jobs=1)
@@ -124,10 +127,12 @@ class Study:
         """How many training runs and evaluation episodes the selected steps need (an upper bound)."""
         c, on = self.cfg, set(self.cfg.steps)
         runs = len(c.backbones) * len(c.seeds) * ("train_main" in on)
-        runs += len(c.memory_l) * ("memory" in on)
         runs += len(c.context_backbones) * len(c.context_l_train) * ("context" in on)
         runs += 2 * len(c.seeds) * ("ablation" in on) + 2 * ("transfer" in on)
         steps = runs * (c.train_steps + c.ppo_steps)
+        memory = len(c.memory_l) * ("memory" in on)
+        runs += memory
+        steps += memory * (self._memory_steps() + c.ppo_steps)
         eps = 3 * c.eval_episodes * (len(c.backbones) * len(c.seeds) * ("eval_main" in on)
                                      + (len(c.memory_l) + 1) * ("memory" in on) + 2 * len(c.seeds) * ("ablation" in on))
         eps += 3 * c.context_episodes * len(c.context_backbones) * (len(c.context_l_train) + 1) * len(c.context_l_test) * ("context" in on)
@@ -225,11 +230,18 @@ class Study:
         return {f"{bb}_l{self.main_l()}_s{s}": ({"backbone": bb, "seed": s, "l": self.main_l()}, self.run_config(bb, s))
                 for bb in self.cfg.backbones for s in self.cfg.seeds}
 
+    def _memory_steps(self) -> int:
+        m = self.cfg.memory_train_steps
+        return int(self.cfg.train_steps if m is None else m)
+
     def _memory_runs(self) -> dict[str, tuple[dict, Any]]:
-        s, rl = self.cfg.seeds[0], int(self.base_config().rollout_length)
-        return {f"transformer_l{l}_T{rl}_s{s}": ({"backbone": "transformer", "seed": s, "l": l},
-                                                  self.run_config("transformer", s, context_length=l, rollout_length=rl))
-                for l in self.cfg.memory_l}
+        s, rl, n = self.cfg.seeds[0], int(self.base_config().rollout_length), self._memory_steps()
+        runs = {}
+        for l in self.cfg.memory_l:
+            cfg = self.run_config("transformer", s, context_length=l, rollout_length=rl)
+            cfg.dagger.total_steps = n
+            runs[f"transformer_l{l}_T{rl}_{n}_s{s}"] = ({"backbone": "transformer", "seed": s, "l": l}, cfg)
+        return runs
 
     def _context_runs(self) -> dict[str, tuple[dict, Any]]:
         s, main = self.cfg.seeds[0], self.main_l()
@@ -412,20 +424,25 @@ class Study:
         return out
 
     def step_memory(self) -> dict:
+        from lanav.eval.metrics import paired_episodes
         from lanav.eval.start_sight import by_start_sight
 
         out, runs = {}, {}
         self._pending = {}
         opts = self.eval_options(self.cfg.eval_episodes)
         sight = self.start_sight(opts)
+        recs = {}
         for name, (meta, cfg) in self._memory_runs().items():
             ck = self.train(name, cfg)
             runs[name] = self._pending[name] = {**meta, "checkpoint": ck}
             r = self.evaluate(ck, opts, name)
-            recs = [x for sp in opts.splits for x in r.records[sp]]
+            recs[meta["l"]] = [x for sp in opts.splits for x in r.records[sp]]
             out[str(meta["l"])] = {"name": name, "splits": {k: v.to_json() for k, v in r.summaries.items()},
                                    "avg_sr": r.avg[0], "avg_spl": r.avg[1],
-                                   "start_sight": None if sight is None else by_start_sight(recs, sight)}
+                                   "start_sight": None if sight is None else by_start_sight(recs[meta["l"]], sight)}
+        lo, hi = min(recs), max(recs)
+        # the longer window minus the shorter one, episode by episode (the same episodes, start and goal)
+        paired = paired_episodes(recs[hi], recs[lo]) if len(recs) == 2 else None
         s, rl = self.cfg.seeds[0], int(self.base_config().rollout_length)
         # WSLA trained with the preset's l, evaluated with its memory cut to 1 token (l_test = 1)
         wsla = [n for n, run in self.main_runs().items() if run["backbone"] == "wsla" and run["seed"] == s]
@@ -435,7 +452,8 @@ class Study:
             rf = self.evaluate(ck, self.eval_options(self.cfg.eval_episodes), wsla[0])
             out["wsla_l_test"] = {"1": {"avg_sr": r1.avg[0], "avg_spl": r1.avg[1]},
                                   "full": {"avg_sr": rf.avg[0], "avg_spl": rf.avg[1]}}
-        return {"runs": runs, "results": out, "rollout_length": rl}
+        return {"runs": runs, "results": out, "rollout_length": rl, "paired": paired,
+                "train_steps": self._memory_steps()}
 
     def step_context(self) -> dict:
         from lanav.eval.context_scaling import context_sweep, context_table, plot_context_scaling

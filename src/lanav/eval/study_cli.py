@@ -23,6 +23,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backbones", default=None, help="comma-separated backbones (default: all six)")
     p.add_argument("--seeds", default=None, help="comma-separated seeds (default: 0,1)")
     p.add_argument("--train-steps", type=int, default=None, help="DAgger env steps per training run")
+    p.add_argument("--memory-steps", type=int, default=None,
+                   help="DAgger env steps of each memory-matters run (default 600k; the other runs: --train-steps)")
     p.add_argument("--ppo-steps", type=int, default=None, help="PPO env steps per training run after DAgger")
     p.add_argument("--episodes", type=int, default=None, help="evaluation episodes per split")
     p.add_argument("--steps", default=None, help=f"comma-separated steps to run (default all: {','.join(STEPS)})")
@@ -49,6 +51,8 @@ def main(args: argparse.Namespace) -> int:
             kw["seeds"] = tuple(int(s) for s in args.seeds.split(","))
         if args.train_steps is not None:
             kw["train_steps"] = args.train_steps
+        if args.memory_steps is not None:
+            kw["memory_train_steps"] = args.memory_steps
         if args.ppo_steps is not None:
             kw["ppo_steps"] = args.ppo_steps
         if args.episodes is not None:
