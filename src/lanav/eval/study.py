@@ -432,6 +432,7 @@ class Study:
         opts = self.eval_options(self.cfg.eval_episodes)
         sight = self.start_sight(opts)
         recs = {}
+        self.train_all({n: c for n, (_, c) in self._memory_runs().items()})   # in parallel when run alone
         for name, (meta, cfg) in self._memory_runs().items():
             ck = self.train(name, cfg)
             runs[name] = self._pending[name] = {**meta, "checkpoint": ck}
@@ -461,6 +462,7 @@ class Study:
         s = self.cfg.seeds[0]
         main = self.main_l()
         extra = self._context_runs()
+        self.train_all({n: c for n, (_, c) in extra.items()})
         runs, cks = {}, {}
         self._pending = {}
         for bb in self.cfg.context_backbones:
@@ -488,6 +490,7 @@ class Study:
         E = self.cfg.ablation_expand
         opts = self.eval_options(self.cfg.eval_episodes)
         planned = self._ablation_runs()
+        self.train_all({n: c for n, (_, c) in planned.items()})
         runs, avg = {}, {}
         self._pending = {}
         for v in self._ablation_variants():
