@@ -1,5 +1,6 @@
 """Efficiency sweep, context-scaling plot/table, markdown tables and the HTML renderer."""
 
+import numpy as np
 import pytest
 
 from lanav.eval import paper_numbers as paper
@@ -62,12 +63,32 @@ def test_paper_numbers_consistent():
 def test_memory_verdict_needs_two_standard_errors():
     from lanav.eval.report import memory_verdict
 
-    def res(sr, n=30):
-        return {"splits": {sp: {"n": n, "sr": sr} for sp in ("val_seen", "val_seen_synonyms", "val_unseen")}}
+    def paired(sr, spl=(0.0, 1.0), soft=(0.0, 1.0), n=90):
+        return {"success": {"diff": sr[0], "se": sr[1], "n": n}, "spl": {"diff": spl[0], "se": spl[1], "n": n},
+                "soft_spl": {"diff": soft[0], "se": soft[1], "n": n}}
 
-    # 90 episodes each: 10 % vs 30 % is a 20-point gap with s.e. ~5.8 -> clear
-    assert "clearly better" in memory_verdict(res(10.0), res(30.0), 1, 100)
-    # 10 % vs 13.3 %: s.e. ~4.8 -> not clear
-    assert "not clearly" in memory_verdict(res(10.0), res(13.3), 1, 100)
-    v = memory_verdict(res(20.0), res(10.0), 1, 100)
-    assert "not better" in v and "-10.0 points" in v
+    assert "clearly better in SR" in memory_verdict(paired((12.0, 5.0)), 1, 100)
+    assert "not clearly" in memory_verdict(paired((6.0, 5.0)), 1, 100)
+    v = memory_verdict(paired((3.0, 4.0), soft=(9.0, 3.0)), 1, 100)
+    assert "clearly better in SoftSPL but not in SR" in v
+    v = memory_verdict(paired((-10.0, 4.0)), 1, 100)
+    assert "not better" in v and "SR -10.0 ± 4.0" in v
+
+
+def test_paired_episodes_matches_by_episode_and_refuses_mismatch():
+    from lanav.eval.metrics import paired_episodes
+    from lanav.eval.records import EpisodeRecord
+
+    def recs(succ):
+        return [EpisodeRecord(episode_id=str(i), split="val_seen", scene_id="s", success=float(v), spl=0.5 * v,
+                              soft_spl=0.1) for i, v in enumerate(succ)]
+
+    a, b = recs([1, 1, 0, 1]), recs([0, 1, 0, 0])
+    p = paired_episodes(list(reversed(a)), b)          # order does not matter: episodes are matched by key
+    d = 100.0 * np.array([1, 0, 0, 1])
+    assert p["success"]["diff"] == pytest.approx(50.0) and p["success"]["n"] == 4
+    assert p["success"]["se"] == pytest.approx(d.std(ddof=1) / 2)
+    assert p["spl"]["diff"] == pytest.approx(25.0) and p["soft_spl"]["diff"] == pytest.approx(0.0)
+    with pytest.raises(ValueError, match="same episodes"):
+        paired_episodes(a[:3], b)
+

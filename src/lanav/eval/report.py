@@ -113,17 +113,24 @@ def _n_pooled(res: Mapping) -> str:
 def _section_memory(res: Mapping) -> list[str]:
     r = res["results"]
     ls = [k for k in r if k != "wsla_l_test"]
-    rows = [[f"Transformer, l = {k}", _f(r[k]["avg_sr"]), _f(r[k]["avg_spl"])] for k in ls]
+
+    def soft(k):
+        sp = r[k]["splits"].values()
+        return sum(v["soft_spl"] for v in sp) / max(len(sp), 1)
+
+    rows = [[f"Transformer, l = {k}", _f(r[k]["avg_sr"]), _f(r[k]["avg_spl"]), _f(soft(k))] for k in ls]
     if "wsla_l_test" in r:
         w = r["wsla_l_test"]
-        rows.append(["WSLA (trained with the preset's l), l_test = full", _f(w["full"]["avg_sr"]), _f(w["full"]["avg_spl"])])
-        rows.append(["WSLA, same weights, l_test = 1 (memory cut)", _f(w["1"]["avg_sr"]), _f(w["1"]["avg_spl"])])
+        rows.append(["WSLA main run, l_test = full", _f(w["full"]["avg_sr"]), _f(w["full"]["avg_spl"]), "-"])
+        rows.append(["WSLA main run, same weights, l_test = 1 (memory cut)", _f(w["1"]["avg_sr"]), _f(w["1"]["avg_spl"]), "-"])
     lines = ["## Memory matters", "",
-             f"Same budget and rollout length ({res.get('rollout_length')} steps); only the attention window differs.", "",
-             markdown_table(["Policy", "Avg SR", "Avg SPL"], rows), ""]
-    if len(ls) == 2:
+             f"The Transformers: the same budget ({res.get('train_steps', '?')} DAgger env steps each) and rollout "
+             f"length ({res.get('rollout_length')} steps); only the attention window differs. The WSLA rows are a "
+             "main run (Table 1's budget) evaluated with its memory cut at test time.", "",
+             markdown_table(["Policy", "Avg SR", "Avg SPL", "Avg SoftSPL"], rows), ""]
+    if len(ls) == 2 and res.get("paired"):
         lo, hi = sorted(ls, key=int)
-        lines += [memory_verdict(r[lo], r[hi], lo, hi), ""]
+        lines += [memory_verdict(res["paired"], lo, hi), ""]
     lines += _start_sight_lines({f"Transformer, l = {k}": r[k]["start_sight"] for k in ls if r[k].get("start_sight")})
     return lines
 
@@ -142,25 +149,29 @@ def _start_sight_lines(groups: Mapping[str, Mapping]) -> list[str]:
             markdown_table(["Policy", f"goal in sight ({n_in})", f"out of sight ({n_out})"], rows), ""]
 
 
-def memory_verdict(lo: Mapping, hi: Mapping, l_lo, l_hi) -> str:
-    """Does the longer memory clearly beat the shorter one? "Clearly": the SR difference over all their
-    episodes exceeds two standard errors (two independent binomial proportions)."""
-    def pooled(r):
-        n = sum(v["n"] for v in r["splits"].values())
-        k = sum(v["n"] * v["sr"] / 100 for v in r["splits"].values())
-        return n, k / n if n else math.nan
-
-    (n1, p1), (n2, p2) = pooled(lo), pooled(hi)
-    d = 100 * (p2 - p1)
-    se = 100 * math.sqrt(max(p1 * (1 - p1) / max(n1, 1) + p2 * (1 - p2) / max(n2, 1), 0.0))
-    if d > 2 * se:
-        how = "clearly better: memory matters on this benchmark"
-    elif d > 0:
-        how = "better, but within two standard errors: not clearly"
+def memory_verdict(paired: Mapping, l_lo, l_hi) -> str:
+    """Does the longer memory clearly beat the shorter one, episode by episode? "Clearly": the mean
+    paired difference (l_hi - l_lo over the same episodes) exceeds two standard errors. SR decides;
+    SPL and SoftSPL say whether memory shortens the paths or brings the agent closer even where SR
+    does not show it."""
+    names = {"success": "SR", "spl": "SPL", "soft_spl": "SoftSPL"}
+    parts, clear = [], {}
+    for m, title in names.items():
+        d = paired[m]
+        clear[m] = d["diff"] > 2 * d["se"]
+        parts.append(f"{title} {d['diff']:+.1f} ± {d['se']:.1f}")
+    n = paired["success"]["n"]
+    if clear["success"]:
+        how = "clearly better in SR: memory matters on this benchmark"
+    elif clear["spl"] or clear["soft_spl"]:
+        better = " and ".join(names[m] for m in ("spl", "soft_spl") if clear[m])
+        how = f"clearly better in {better} but not in SR: memory makes the agent more efficient, not yet more successful"
+    elif paired["success"]["diff"] > 0:
+        how = "better in SR, but within two standard errors: not clearly"
     else:
         how = "not better: at this budget the benchmark does not show that memory matters"
-    return (f"SR over all {n2} episodes with l = {l_hi}: {100 * p2:.1f} %; with l = {l_lo}: {100 * p1:.1f} % "
-            f"({d:+.1f} points, standard error {se:.1f}): l = {l_hi} is {how}.")
+    return (f"l = {l_hi} minus l = {l_lo} over the same {n} episodes (points, ± one standard error of the paired "
+            f"difference): {', '.join(parts)}. l = {l_hi} is {how}.")
 
 
 def _section_context(res: Mapping) -> list[str]:
