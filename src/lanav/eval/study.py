@@ -29,7 +29,7 @@ from __future__ import annotations
 import json
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -61,6 +61,9 @@ class StudyConfig:
     # DAgger env steps of each memory run (None: train_steps). Longer than the main runs: at 150k steps
     # neither window has learned enough for memory to show (docs/study, README "Memory matters")
     memory_train_steps: int | None = 600_000
+    # evaluation episodes per split of the memory check (None: the whole split; cpu preset: 1,114 in
+    # all): the difference it looks for is a few points, so it needs more episodes than Table 1
+    memory_episodes: int | None = None
     context_backbones: tuple[str, ...] = ("transformer", "wsla")
     context_l_train: tuple[int, ...] = (16, 64)     # in addition to the preset's l (the main runs)
     context_l_test: tuple[int, ...] = (8, 32, 128, 500)
@@ -93,7 +96,7 @@ class StudyConfig:
 def smoke_config(out: str) -> StudyConfig:
     """Tiny budgets for the test suite: every step runs, nothing learns."""
     return StudyConfig(out=out, preset="tiny", seeds=(0,), train_steps=32, ppo_steps=0, eval_episodes=2,
-                       eval_num_envs=2, eval_max_steps=20, memory_l=(1, 4), memory_train_steps=48, context_backbones=("transformer", "wsla"),
+                       eval_num_envs=2, eval_max_steps=20, memory_l=(1, 4), memory_train_steps=48, memory_episodes=2, context_backbones=("transformer", "wsla"),
                        context_l_train=(4,), context_l_test=(2, 8), context_episodes=1, ablation_expand=2,
                        transfer_finetune_steps=16, transfer_episodes=2, trajectories=1, video=True, html=True,
                        progress=False, jobs=1)
@@ -124,7 +127,8 @@ class Study:
         tmp.replace(self.state_file)
 
     def plan(self) -> dict[str, int]:
-        """How many training runs and evaluation episodes the selected steps need (an upper bound)."""
+        """How many training runs and evaluation episodes the selected steps need (an upper bound; the
+        memory check on whole splits is not counted in ``eval_episodes``)."""
         c, on = self.cfg, set(self.cfg.steps)
         runs = len(c.backbones) * len(c.seeds) * ("train_main" in on)
         runs += len(c.context_backbones) * len(c.context_l_train) * ("context" in on)
@@ -134,7 +138,8 @@ class Study:
         runs += memory
         steps += memory * (self._memory_steps() + c.ppo_steps)
         eps = 3 * c.eval_episodes * (len(c.backbones) * len(c.seeds) * ("eval_main" in on)
-                                     + (len(c.memory_l) + 1) * ("memory" in on) + 2 * len(c.seeds) * ("ablation" in on))
+                                     + 2 * len(c.seeds) * ("ablation" in on))
+        eps += 3 * (c.memory_episodes or 0) * (len(c.memory_l) + 2) * ("memory" in on)
         eps += 3 * c.context_episodes * len(c.context_backbones) * (len(c.context_l_train) + 1) * len(c.context_l_test) * ("context" in on)
         eps += 4 * c.transfer_episodes * ("transfer" in on)
         return {"training_runs": runs, "training_env_steps": steps, "eval_episodes": eps}
@@ -170,7 +175,9 @@ class Study:
         self.state.setdefault("config", mine)
         p = self.plan()
         self.log(f"plan: {p['training_runs']} training runs ({p['training_env_steps']} env steps), "
-                 f"<= {p['eval_episodes']} evaluation episodes; finished parts are skipped")
+                 f"<= {p['eval_episodes']} evaluation episodes"
+                 f"{' + the memory check on whole splits' if 'memory' in self.cfg.steps and self.cfg.memory_episodes is None else ''}"
+                 "; finished parts are skipped")
         for step in STEPS:
             if step not in self.cfg.steps:
                 continue
@@ -314,8 +321,6 @@ class Study:
         Serial (a no-op here) when tests inject environments or datasets."""
         if self.cfg.jobs == 1 or self.datasets is not None or self.env_factory is not default_env_factory:
             return
-        from dataclasses import replace
-
         self._in_workers("evaluation", [(label, evaluate_checkpoint, (ck, replace(o, progress=False), self.out / "eval",
                                                                       label)) for ck, o, label in jobs])
 
@@ -341,9 +346,10 @@ class Study:
             full = self.eval_options(self.cfg.eval_episodes, full=True)
             jobs += [(run["checkpoint"], full, n) for n, run in self.main_runs().items()
                      if run["backbone"] in ("wsla", "transformer")]
-        for step, runs in (("memory", self._memory_runs), ("ablation", self._ablation_runs)):
-            if step in on:
-                jobs += [(ck(n), opts, n) for n in runs() if (self.out / "runs" / n / "train_done.json").exists()]
+        if "memory" in on:
+            jobs += [j for j in self._memory_jobs() if Path(j[0]).parent.joinpath("train_done.json").exists()]
+        if "ablation" in on:
+            jobs += [(ck(n), opts, n) for n in self._ablation_runs() if (self.out / "runs" / n / "train_done.json").exists()]
         self.evaluate_all(jobs)
         per = {}
         for name, run in self.main_runs().items():
@@ -423,38 +429,49 @@ class Study:
             out.update(start_sight(ds))
         return out
 
+    def _memory_jobs(self) -> list[tuple[str, EvalOptions, str]]:
+        """The memory step's evaluations (checkpoint, options, label): both Transformers, and the seed-0
+        WSLA main run with l_test = full and = 1, all on ``memory_episodes`` per split."""
+        opts = self.eval_options(self.cfg.memory_episodes)
+        jobs = [(str(self.out / "runs" / n / "checkpoints"), opts, n) for n in self._memory_runs()]
+        s = self.cfg.seeds[0]
+        for n, run in self.state.get("results", {}).get("train_main", {}).items():
+            if run["backbone"] == "wsla" and run["seed"] == s:
+                jobs += [(run["checkpoint"], opts, n), (run["checkpoint"], replace(opts, context_length=1), n)]
+                break
+        return jobs
+
     def step_memory(self) -> dict:
         from lanav.eval.metrics import paired_episodes
         from lanav.eval.start_sight import by_start_sight
 
         out, runs = {}, {}
         self._pending = {}
-        opts = self.eval_options(self.cfg.eval_episodes)
+        memory_runs = self._memory_runs()
+        self.train_all({n: c for n, (_, c) in memory_runs.items()})   # in parallel when run alone
+        for name, (meta, cfg) in memory_runs.items():
+            runs[name] = self._pending[name] = {**meta, "checkpoint": self.train(name, cfg)}
+        jobs = self._memory_jobs()
+        self.evaluate_all(jobs)
+        opts = jobs[0][1]
         sight = self.start_sight(opts)
         recs = {}
-        self.train_all({n: c for n, (_, c) in self._memory_runs().items()})   # in parallel when run alone
-        for name, (meta, cfg) in self._memory_runs().items():
-            ck = self.train(name, cfg)
-            runs[name] = self._pending[name] = {**meta, "checkpoint": ck}
-            r = self.evaluate(ck, opts, name)
-            recs[meta["l"]] = [x for sp in opts.splits for x in r.records[sp]]
-            out[str(meta["l"])] = {"name": name, "splits": {k: v.to_json() for k, v in r.summaries.items()},
-                                   "avg_sr": r.avg[0], "avg_spl": r.avg[1],
-                                   "start_sight": None if sight is None else by_start_sight(recs[meta["l"]], sight)}
-        lo, hi = min(recs), max(recs)
+        for name, run in runs.items():
+            r = self.evaluate(run["checkpoint"], opts, name)
+            recs[run["l"]] = [x for sp in opts.splits for x in r.records[sp]]
+            out[str(run["l"])] = {"name": name, "splits": {k: v.to_json() for k, v in r.summaries.items()},
+                                  "avg_sr": r.avg[0], "avg_spl": r.avg[1],
+                                  "start_sight": None if sight is None else by_start_sight(recs[run["l"]], sight)}
         # the longer window minus the shorter one, episode by episode (the same episodes, start and goal)
-        paired = paired_episodes(recs[hi], recs[lo]) if len(recs) == 2 else None
-        s, rl = self.cfg.seeds[0], int(self.base_config().rollout_length)
-        # WSLA trained with the preset's l, evaluated with its memory cut to 1 token (l_test = 1)
-        wsla = [n for n, run in self.main_runs().items() if run["backbone"] == "wsla" and run["seed"] == s]
-        if wsla:
-            ck = self.main_runs()[wsla[0]]["checkpoint"]
-            r1 = self.evaluate(ck, self.eval_options(self.cfg.eval_episodes, context_length=1), wsla[0])
-            rf = self.evaluate(ck, self.eval_options(self.cfg.eval_episodes), wsla[0])
+        paired = paired_episodes(recs[max(recs)], recs[min(recs)]) if len(recs) == 2 else None
+        if len(jobs) > len(runs):
+            # WSLA trained with the preset's l, evaluated with its memory cut to 1 token (l_test = 1)
+            (ck, full, label), (_, cut, _) = jobs[len(runs):]
+            rf, r1 = self.evaluate(ck, full, label), self.evaluate(ck, cut, label)
             out["wsla_l_test"] = {"1": {"avg_sr": r1.avg[0], "avg_spl": r1.avg[1]},
                                   "full": {"avg_sr": rf.avg[0], "avg_spl": rf.avg[1]}}
-        return {"runs": runs, "results": out, "rollout_length": rl, "paired": paired,
-                "train_steps": self._memory_steps()}
+        return {"runs": runs, "results": out, "rollout_length": int(self.base_config().rollout_length),
+                "paired": paired, "train_steps": self._memory_steps(), "episodes": self.cfg.memory_episodes}
 
     def step_context(self) -> dict:
         from lanav.eval.context_scaling import context_sweep, context_table, plot_context_scaling

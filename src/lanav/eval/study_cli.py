@@ -25,6 +25,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--train-steps", type=int, default=None, help="DAgger env steps per training run")
     p.add_argument("--memory-steps", type=int, default=None,
                    help="DAgger env steps of each memory-matters run (default 600k; the other runs: --train-steps)")
+    p.add_argument("--memory-episodes", default=None,
+                   help="evaluation episodes per split of the memory check: a number or 'all' (default: all)")
     p.add_argument("--ppo-steps", type=int, default=None, help="PPO env steps per training run after DAgger")
     p.add_argument("--episodes", type=int, default=None, help="evaluation episodes per split")
     p.add_argument("--steps", default=None, help=f"comma-separated steps to run (default all: {','.join(STEPS)})")
@@ -53,6 +55,8 @@ def main(args: argparse.Namespace) -> int:
             kw["train_steps"] = args.train_steps
         if args.memory_steps is not None:
             kw["memory_train_steps"] = args.memory_steps
+        if args.memory_episodes is not None:
+            kw["memory_episodes"] = None if args.memory_episodes == "all" else int(args.memory_episodes)
         if args.ppo_steps is not None:
             kw["ppo_steps"] = args.ppo_steps
         if args.episodes is not None:
