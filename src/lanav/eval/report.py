@@ -131,6 +131,12 @@ def _section_memory(res: Mapping) -> list[str]:
     if len(ls) == 2 and res.get("paired"):
         lo, hi = sorted(ls, key=int)
         lines += [memory_verdict(res["paired"], lo, hi), ""]
+        per = res.get("paired_per_seed") or {}
+        if len(per) > 1:
+            seeds = "; ".join(f"seed {s}: Avg SR {_f(r[lo]['seeds'][s][0])} vs {_f(r[hi]['seeds'][s][0])}, paired SR "
+                              f"{p['success']['diff']:+.1f} ± {p['success']['se']:.1f}" for s, p in per.items())
+            lines += [f"Each seed alone (l = {lo} vs l = {hi}): {seeds}. The pooled standard error counts episodes, "
+                      "not seeds: the seeds agreeing is what says the gap is not one run's luck.", ""]
     lines += _start_sight_lines({f"Transformer, l = {k}": r[k]["start_sight"] for k in ls if r[k].get("start_sight")})
     return lines
 

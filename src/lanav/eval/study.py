@@ -53,11 +53,12 @@ class StudyConfig:
     seeds: tuple[int, ...] = (0, 1)
     train_steps: int = 150_000            # DAgger env steps per training run (~4.5 min each on one core)
     ppo_steps: int = 0                    # PPO env steps per run after DAgger (0: DAgger only)
-    eval_episodes: int = 30               # per split (the first N of each split: every policy sees the same ones)
+    eval_episodes: int = 100              # per split (the first N of each split: every policy sees the same ones)
     eval_num_envs: int = 30               # one batched env per split: acting is batched, ~1.7x the rate of 8
     eval_max_steps: int | None = None     # None: the preset's episode cap
     deterministic: bool = False           # evaluation actions: sampled (habitat-baselines' way) or argmax
     memory_l: tuple[int, int] = (1, 100)  # Transformer windows compared at the same budget and rollout length
+    memory_seeds: tuple[int, ...] | None = None   # None: ``seeds`` (one seed's gap could be a seed effect)
     # DAgger env steps of each memory run (None: train_steps). Longer than the main runs: at 150k steps
     # neither window has learned enough for memory to show (docs/study, README "Memory matters")
     memory_train_steps: int | None = 600_000
@@ -134,7 +135,7 @@ class Study:
         runs += len(c.context_backbones) * len(c.context_l_train) * ("context" in on)
         runs += 2 * len(c.seeds) * ("ablation" in on) + 2 * ("transfer" in on)
         steps = runs * (c.train_steps + c.ppo_steps)
-        memory = len(c.memory_l) * ("memory" in on)
+        memory = len(c.memory_l) * len(self._memory_seeds()) * ("memory" in on)
         runs += memory
         steps += memory * (self._memory_steps() + c.ppo_steps)
         eps = 3 * c.eval_episodes * (len(c.backbones) * len(c.seeds) * ("eval_main" in on)
@@ -241,13 +242,17 @@ class Study:
         m = self.cfg.memory_train_steps
         return int(self.cfg.train_steps if m is None else m)
 
+    def _memory_seeds(self) -> tuple[int, ...]:
+        return tuple(self.cfg.seeds if self.cfg.memory_seeds is None else self.cfg.memory_seeds)
+
     def _memory_runs(self) -> dict[str, tuple[dict, Any]]:
-        s, rl, n = self.cfg.seeds[0], int(self.base_config().rollout_length), self._memory_steps()
+        rl, n = int(self.base_config().rollout_length), self._memory_steps()
         runs = {}
-        for l in self.cfg.memory_l:
-            cfg = self.run_config("transformer", s, context_length=l, rollout_length=rl)
-            cfg.dagger.total_steps = n
-            runs[f"transformer_l{l}_T{rl}_{n}_s{s}"] = ({"backbone": "transformer", "seed": s, "l": l}, cfg)
+        for s in self._memory_seeds():
+            for l in self.cfg.memory_l:
+                cfg = self.run_config("transformer", s, context_length=l, rollout_length=rl)
+                cfg.dagger.total_steps = n
+                runs[f"transformer_l{l}_T{rl}_{n}_s{s}"] = ({"backbone": "transformer", "seed": s, "l": l}, cfg)
         return runs
 
     def _context_runs(self) -> dict[str, tuple[dict, Any]]:
@@ -442,7 +447,7 @@ class Study:
         return jobs
 
     def step_memory(self) -> dict:
-        from lanav.eval.metrics import paired_episodes
+        from lanav.eval.metrics import macro_average, paired_episodes, summarize_splits
         from lanav.eval.start_sight import by_start_sight
 
         out, runs = {}, {}
@@ -455,15 +460,27 @@ class Study:
         self.evaluate_all(jobs)
         opts = jobs[0][1]
         sight = self.start_sight(opts)
-        recs = {}
+        recs: dict[int, dict[int, list]] = {}      # l -> seed -> records
         for name, run in runs.items():
             r = self.evaluate(run["checkpoint"], opts, name)
-            recs[run["l"]] = [x for sp in opts.splits for x in r.records[sp]]
-            out[str(run["l"])] = {"name": name, "splits": {k: v.to_json() for k, v in r.summaries.items()},
-                                  "avg_sr": r.avg[0], "avg_spl": r.avg[1],
-                                  "start_sight": None if sight is None else by_start_sight(recs[run["l"]], sight)}
-        # the longer window minus the shorter one, episode by episode (the same episodes, start and goal)
-        paired = paired_episodes(recs[max(recs)], recs[min(recs)]) if len(recs) == 2 else None
+            recs.setdefault(run["l"], {})[run["seed"]] = [x for sp in opts.splits for x in r.records[sp]]
+        for l, by_seed in recs.items():
+            pooled = [x for rs in by_seed.values() for x in rs]
+            splits = summarize_splits(pooled, opts.splits)
+            avg = macro_average(splits, opts.splits)
+            out[str(l)] = {"splits": {k: v.to_json() for k, v in splits.items()}, "avg_sr": avg[0], "avg_spl": avg[1],
+                           "seeds": {str(s): macro_average(summarize_splits(rs, opts.splits), opts.splits)
+                                     for s, rs in by_seed.items()},
+                           "start_sight": None if sight is None else by_start_sight(pooled, sight)}
+        # the longer window minus the shorter one, episode by episode (same episodes, start and goal), per
+        # seed and over all seeds (each seed's episodes count as their own pairs)
+        paired, per_seed = None, {}
+        if len(recs) == 2:
+            lo, hi = recs[min(recs)], recs[max(recs)]
+            seeds = sorted(set(lo) & set(hi))
+            per_seed = {str(s): paired_episodes(hi[s], lo[s]) for s in seeds}
+            tag = lambda rs, s: [replace(x, episode_id=f"s{s}/{x.episode_id}") for x in rs]  # noqa: E731
+            paired = paired_episodes([x for s in seeds for x in tag(hi[s], s)], [x for s in seeds for x in tag(lo[s], s)])
         if len(jobs) > len(runs):
             # WSLA trained with the preset's l, evaluated with its memory cut to 1 token (l_test = 1)
             (ck, full, label), (_, cut, _) = jobs[len(runs):]
@@ -471,7 +488,8 @@ class Study:
             out["wsla_l_test"] = {"1": {"avg_sr": r1.avg[0], "avg_spl": r1.avg[1]},
                                   "full": {"avg_sr": rf.avg[0], "avg_spl": rf.avg[1]}}
         return {"runs": runs, "results": out, "rollout_length": int(self.base_config().rollout_length),
-                "paired": paired, "train_steps": self._memory_steps(), "episodes": self.cfg.memory_episodes}
+                "paired": paired, "paired_per_seed": per_seed, "train_steps": self._memory_steps(),
+                "episodes": self.cfg.memory_episodes}
 
     def step_context(self) -> dict:
         from lanav.eval.context_scaling import context_sweep, context_table, plot_context_scaling
