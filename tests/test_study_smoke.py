@@ -32,7 +32,7 @@ def test_study_smoke_on_fakes(tmp_path):
     from dataclasses import replace
 
     cfg = replace(smoke_config(str(tmp_path / "s")), backbones=("transformer", "wsla"), trajectories=0,
-                  eval_max_steps=8)
+                  eval_max_steps=8, memory_seeds=(0, 1))
     logs = []
     st = Study(cfg, make_train_env=train_env, env_factory=eval_env, datasets=fake_data(0), hssd_datasets=fake_data(10),
                log=logs.append)
@@ -43,11 +43,16 @@ def test_study_smoke_on_fakes(tmp_path):
     assert [r["backbone"] for r in res["eval_main"]["table1"]] == ["transformer", "wsla"]
     assert set(res["distance"]["delta"]) == {"0-8m", "8-15m", "15m+"}
     assert set(res["memory"]["results"]) >= {"1", "4", "wsla_l_test"}
+    mem = res["memory"]
+    assert set(mem["paired_per_seed"]) == {"0", "1"} and set(mem["results"]["4"]["seeds"]) == {"0", "1"}
+    # pooled over seeds: each seed's episodes are their own pairs
+    assert mem["paired"]["success"]["n"] == sum(p["success"]["n"] for p in mem["paired_per_seed"].values())
     assert set(res["context"]["curves"]) == {"transformer", "wsla"}
     assert set(res["context"]["curves"]["wsla"]) == {"4", "8"}            # l_train: extra 4 and the preset's 8
     assert set(res["ablation"]["avg_sr"]) == {"none", "uniform", "learned"}
     assert set(res["transfer"]) == {"zero_shot", "finetune"}
     text = report.read_text()
+    assert "Each seed alone" in report.read_text()
     for title in ("Table 1", "Distance-stratified", "Memory matters", "Context length", "WSLA ablation", "Efficiency",
                   "Transfer", "paper", "Expert (OVON teacher"):
         assert title in text, title

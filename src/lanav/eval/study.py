@@ -58,7 +58,9 @@ class StudyConfig:
     eval_max_steps: int | None = None     # None: the preset's episode cap
     deterministic: bool = False           # evaluation actions: sampled (habitat-baselines' way) or argmax
     memory_l: tuple[int, int] = (1, 100)  # Transformer windows compared at the same budget and rollout length
-    memory_seeds: tuple[int, ...] | None = None   # None: ``seeds`` (one seed's gap could be a seed effect)
+    # seeds of the memory runs; None: the first of ``seeds`` (each seed costs two 600k-step runs, ~24 min
+    # of the study; docs/study ran 0,1 to show the gap is not one seed's luck)
+    memory_seeds: tuple[int, ...] | None = None
     # DAgger env steps of each memory run (None: train_steps). Longer than the main runs: at 150k steps
     # neither window has learned enough for memory to show (docs/study, README "Memory matters")
     memory_train_steps: int | None = 600_000
@@ -243,7 +245,7 @@ class Study:
         return int(self.cfg.train_steps if m is None else m)
 
     def _memory_seeds(self) -> tuple[int, ...]:
-        return tuple(self.cfg.seeds if self.cfg.memory_seeds is None else self.cfg.memory_seeds)
+        return tuple(self.cfg.seeds[:1] if self.cfg.memory_seeds is None else self.cfg.memory_seeds)
 
     def _memory_runs(self) -> dict[str, tuple[dict, Any]]:
         rl, n = int(self.base_config().rollout_length), self._memory_steps()

@@ -25,6 +25,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--train-steps", type=int, default=None, help="DAgger env steps per training run")
     p.add_argument("--memory-steps", type=int, default=None,
                    help="DAgger env steps of each memory-matters run (default 600k; the other runs: --train-steps)")
+    p.add_argument("--memory-seeds", default=None, help="comma-separated seeds of the memory runs (default: the first seed)")
     p.add_argument("--memory-episodes", default=None,
                    help="evaluation episodes per split of the memory check: a number or 'all' (default: all)")
     p.add_argument("--ppo-steps", type=int, default=None, help="PPO env steps per training run after DAgger")
@@ -55,6 +56,8 @@ def main(args: argparse.Namespace) -> int:
             kw["train_steps"] = args.train_steps
         if args.memory_steps is not None:
             kw["memory_train_steps"] = args.memory_steps
+        if args.memory_seeds:
+            kw["memory_seeds"] = tuple(int(s) for s in args.memory_seeds.split(","))
         if args.memory_episodes is not None:
             kw["memory_episodes"] = None if args.memory_episodes == "all" else int(args.memory_episodes)
         if args.ppo_steps is not None:
