@@ -30,14 +30,18 @@ def _section_setup(state: Mapping, elapsed: float | None) -> list[str]:
              markdown_table(["", "this study", "the paper"], [
                  ["benchmark", "embedded OVON (procedural homes, lanav.sim)", "HM3D-OVON (habitat-sim)"],
                  ["preset", str(c.get("preset")), "paper (d=512, 4 layers, SigLIP)"],
-                 ["training per run", f"DAgger {c.get('train_steps')} + PPO {c.get('ppo_steps')} env steps",
+                 ["training per run", f"DAgger {c.get('train_steps')} + PPO {c.get('ppo_steps')} env steps"
+                  + (f" (memory check: DAgger {c['memory_train_steps']})" if c.get("memory_train_steps") else ""),
                   f"DAgger {pb['dagger_steps'] / 1e6:.0f}M + PPO {pb['ppo_steps'] / 1e6:.0f}M steps"],
-                 ["seeds", ", ".join(str(s) for s in c.get("seeds", [])), str(pb["seeds"])],
+                 ["seeds", ", ".join(str(s) for s in c.get("seeds", []))
+                  + (f" (memory check: {', '.join(str(s) for s in c['memory_seeds'] or c.get('seeds', [])[:1])})"
+                     if "memory_seeds" in c else ""), str(pb["seeds"])],
                  ["episodes", _data_text(state), "HM3D-OVON: 1-30 m"],
-                 ["episodes per split", str(c.get("eval_episodes")), "~3,000"],
+                 ["episodes per split", f"{c.get('eval_episodes')}"
+                  + (f" (memory check: {c['memory_episodes'] or 'all'})" if "memory_episodes" in c else ""), "~3,000"],
                  ["evaluation actions", "argmax" if c.get("deterministic", True) else "sampled (seeded)",
                   "sampled (habitat-baselines)"],
-                 ["wall time", f"{elapsed / 60:.1f} min" if elapsed else "-", "8 x A100"],
+                 ["wall time (the steps this folder ran)", f"{elapsed / 60:.1f} min" if elapsed else "-", "8 x A100"],
              ]), "",
              "Paper numbers are from HM3D-OVON at the paper's budget; ours are from the embedded benchmark at a CPU budget "
              "several orders of magnitude smaller. Compare orderings and trends, not absolute values.", ""]
