@@ -15,7 +15,8 @@ Steps (what the paper's Simulation Experiment section needs):
                every run that memory / context / ablation need, ``jobs`` at a time
   eval_main    each checkpoint on the three val splits            -> Table 1 (mean ± std over seeds)
   distance     WSLA vs Transformer per initial-distance bin, 1-30 m episodes -> distance table
-  memory       Transformer with l = 1 vs l = 100, same budget and rollout length -> "memory matters"
+  memory       Transformer with l = 1 vs l = 100, same budget (600k steps) and rollout length, on whole
+               splits; paired per-episode differences, SR split by goal in sight at the start -> "memory matters"
   context      policies trained with several l_train, evaluated at every l_test -> context-scaling figure
   ablation     WSLA without expansion (E = 1), with uniform weights, with learned weights -> ablation table
   efficiency   params and FLOPs/action against l (paper dimensions and ours) -> efficiency figure/table
@@ -99,7 +100,8 @@ class StudyConfig:
 def smoke_config(out: str) -> StudyConfig:
     """Tiny budgets for the test suite: every step runs, nothing learns."""
     return StudyConfig(out=out, preset="tiny", seeds=(0,), train_steps=32, ppo_steps=0, eval_episodes=2,
-                       eval_num_envs=2, eval_max_steps=20, memory_l=(1, 4), memory_train_steps=48, memory_episodes=2, context_backbones=("transformer", "wsla"),
+                       eval_num_envs=2, eval_max_steps=20, memory_l=(1, 4), memory_train_steps=48, memory_episodes=2,
+                       context_backbones=("transformer", "wsla"),
                        context_l_train=(4,), context_l_test=(2, 8), context_episodes=1, ablation_expand=2,
                        transfer_finetune_steps=16, transfer_episodes=2, trajectories=1, video=True, html=True,
                        progress=False, jobs=1)
