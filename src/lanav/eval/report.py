@@ -141,22 +141,26 @@ def _section_memory(res: Mapping) -> list[str]:
                               f"{p['success']['diff']:+.1f} ± {p['success']['se']:.1f}" for s, p in per.items())
             lines += [f"Each seed alone (l = {lo} vs l = {hi}): {seeds}. The pooled standard error counts episodes, "
                       "not seeds: the seeds agreeing is what says the gap is not one run's luck.", ""]
-    lines += _start_sight_lines({f"Transformer, l = {k}": r[k]["start_sight"] for k in ls if r[k].get("start_sight")})
+    seeds = max((len(r[k].get("seeds", {})) for k in ls), default=1) or 1
+    lines += _start_sight_lines({f"Transformer, l = {k}": r[k]["start_sight"] for k in ls if r[k].get("start_sight")},
+                                seeds)
     return lines
 
 
-def _start_sight_lines(groups: Mapping[str, Mapping]) -> list[str]:
-    """Success split by whether the goal is in sight from the start (lanav.eval.start_sight)."""
+def _start_sight_lines(groups: Mapping[str, Mapping], seeds: int = 1) -> list[str]:
+    """Success split by whether the goal is in sight from the start (lanav.eval.start_sight); the
+    groups pool ``seeds`` runs of every episode."""
     if not groups:
         return []
     first = next(iter(groups.values()))
-    n_in, n_out = first["in_sight"]["episodes"], first["out_of_sight"]["episodes"]
+    n_in, n_out = first["in_sight"]["episodes"] // seeds, first["out_of_sight"]["episodes"] // seeds
     rows = [[name, _f(100 * g["in_sight"]["sr"]), _f(100 * g["out_of_sight"]["sr"])] for name, g in groups.items()]
     share = 100 * n_out / max(n_in + n_out, 1)
+    pooled = f", each run by {seeds} seeds, pooled" if seeds > 1 else ""
     return [f"Where the goal is out of sight from the start ({n_out} of {n_in + n_out} episodes, {share:.0f} %: no line of "
             "sight to any instance at any heading) the agent must search, and memory of what it searched helps; "
-            "where it is in sight, turning until it is seen suffices. SR (%) on each:", "",
-            markdown_table(["Policy", f"goal in sight ({n_in})", f"out of sight ({n_out})"], rows), ""]
+            f"where it is in sight, turning until it is seen suffices. SR (%) on each{pooled}:", "",
+            markdown_table(["Policy", f"goal in sight ({n_in} episodes)", f"out of sight ({n_out} episodes)"], rows), ""]
 
 
 def memory_verdict(paired: Mapping, l_lo, l_hi) -> str:
