@@ -287,3 +287,21 @@ def test_dataset_from_config_filters_a_given_root_and_checks_sizes(tmp_path):
     assert 0 < len(near.episodes) < len(full.episodes) and near.dropped == len(full.episodes) - len(near.episodes)
     with pytest.raises(ValueError, match=r"data.sizes\['train'\] must map"):
         dataset_from_config(DataConfig(sizes={"train": [3]}), "train")
+
+
+def test_goal_out_of_sight_dataset_from_config(tmp_path, monkeypatch):
+    """data.goal_out_of_sight reaches the generator, is recorded, and has its own cache entry."""
+    import json
+
+    from lanav.config import DataConfig
+    from lanav.eval.start_sight import start_sight
+    from lanav.sim.dataset import dataset_from_config
+
+    monkeypatch.setenv("LANAV_CACHE", str(tmp_path))
+    sizes = {s: [1, 6] for s in ("train", "val_seen", "val_seen_synonyms", "val_unseen")}
+    hidden = dataset_from_config(DataConfig(sizes=sizes, max_start_distance=6.0, goal_out_of_sight=True), "val_seen")
+    plain = dataset_from_config(DataConfig(sizes=sizes, max_start_distance=6.0), "val_seen")
+    assert hidden.root != plain.root
+    meta = json.loads((hidden.root / "generation.json").read_text())
+    assert meta["goal_out_of_sight"] is True
+    assert hidden.episodes and not any(start_sight(hidden).values())
