@@ -324,6 +324,10 @@ class Study:
                            deterministic=self.cfg.deterministic, max_steps=self.cfg.eval_max_steps,
                            progress=self.cfg.progress, style=style, dataset_root=self.dataset_root(style, full), **kw)
 
+    def run_checkpoint(self, name: str) -> str:
+        """The checkpoint root of training run ``name`` (where ``train_run`` writes it)."""
+        return str(self.out / "runs" / name / "checkpoints")
+
     def evaluate_all(self, jobs: list[tuple[str, EvalOptions, str]]) -> None:
         """Run the (checkpoint, options, label) evaluations ``cfg.jobs`` at a time in worker processes;
         their per-episode files then let ``evaluate`` return without running an episode again.
@@ -348,7 +352,6 @@ class Study:
     def step_eval_main(self) -> dict:
         opts = self.eval_options(self.cfg.eval_episodes)
         # every evaluation of a finished run that later steps need, in parallel now
-        ck = lambda n: str(self.out / "runs" / n / "checkpoints")  # noqa: E731
         on = set(self.cfg.steps)
         jobs = [(run["checkpoint"], opts, n) for n, run in self.main_runs().items()]
         if "distance" in on:
@@ -358,7 +361,8 @@ class Study:
         if "memory" in on:
             jobs += [j for j in self._memory_jobs() if Path(j[0]).parent.joinpath("train_done.json").exists()]
         if "ablation" in on:
-            jobs += [(ck(n), opts, n) for n in self._ablation_runs() if (self.out / "runs" / n / "train_done.json").exists()]
+            jobs += [(self.run_checkpoint(n), opts, n) for n in self._ablation_runs()
+                     if (self.out / "runs" / n / "train_done.json").exists()]
         self.evaluate_all(jobs)
         per = {}
         for name, run in self.main_runs().items():
@@ -442,7 +446,7 @@ class Study:
         """The memory step's evaluations (checkpoint, options, label): both Transformers, and the seed-0
         WSLA main run with l_test = full and = 1, all on ``memory_episodes`` per split."""
         opts = self.eval_options(self.cfg.memory_episodes)
-        jobs = [(str(self.out / "runs" / n / "checkpoints"), opts, n) for n in self._memory_runs()]
+        jobs = [(self.run_checkpoint(n), opts, n) for n in self._memory_runs()]
         s = self.cfg.seeds[0]
         for n, run in self.state.get("results", {}).get("train_main", {}).items():
             if run["backbone"] == "wsla" and run["seed"] == s:

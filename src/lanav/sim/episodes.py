@@ -23,9 +23,10 @@ Per home:
    the geodesic distance d to the nearest view point of the goal category is finite (same connected
    area: ``unreachable``), 1 m <= d <= 30 m (``too_close`` / ``too_far``) and
    d / euclidean >= 1.05 (``low_ratio``); with ``goal_out_of_sight`` (not OVON's rule) also no line
-   of sight from the start to any instance of the goal category (``goal_in_sight``). Episodes are balanced over the start-distance bins
-   0-8 m, 8-15 m, 15 m+ (round robin over bins; when a home has no candidate left in a bin the next
-   bin is used and ``bin_unavailable`` is counted) and spread over the goal categories.
+   of sight from the start to any instance of the goal category (``goal_in_sight``). Episodes are
+   balanced over the start-distance bins 0-8 m, 8-15 m, 15 m+ (round robin over bins; when a home
+   has no candidate left in a bin the next bin is used and ``bin_unavailable`` is counted) and
+   spread over the goal categories.
 
 Split semantics: ``train`` (train homes, train category names), ``val_seen`` (new homes, train
 names), ``val_seen_synonyms`` (new homes, a synonym of a train category as the goal text; its goals
@@ -307,7 +308,7 @@ def in_sight(home: Home, goals: Sequence[Goal], pts: np.ndarray) -> np.ndarray:
 
 
 def _candidates(home: Home, field, targets: np.ndarray, n: int, rng: np.random.Generator, rules: EpisodeRules,
-                stats: Counter, goals: Sequence[Goal] = ()) -> _Candidates:
+                stats: Counter, goals: Sequence[Goal]) -> _Candidates:
     from lanav.sim.geodesic import sample_field
 
     nav_i, nav_j = np.nonzero(home.navigable)
