@@ -4,6 +4,10 @@
     lanav habitat goal-cache --encoder minilm --out goals_minilm.pkl                 # every embedded goal text
     lanav habitat goal-cache --encoder minilm --dataset data/datasets/ovon/hm3d/v1 --out goals.pkl
     lanav habitat goal-cache --encoder siglip --siglip-path /models/siglip --names names.txt --out goals.pkl
+    lanav habitat baselines configs/habitat/baselines_embedded.yaml habitat_baselines.trainer_name=ver
+
+``baselines`` runs habitat-baselines' own trainers (ppo, ddppo, ver) on a LANav policy
+(:mod:`lanav.habitat.baselines.run`; needs habitat-baselines, which the extra does not install).
 
 Writes OVON's ``ClipObjectGoalSensor`` cache, a pickle of ``{goal text: float32 [D]}``
 (:mod:`lanav.habitat.goal_cache`). Goal texts: ``--names`` (one a line), else every
@@ -16,7 +20,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-HELP = "habitat backend tools: goal-embedding caches (OVON's ClipObjectGoalSensor form)"
+HELP = "habitat backend tools: goal-embedding caches (OVON's ClipObjectGoalSensor form), habitat-baselines' trainers"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,6 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--splits", default="train,val_seen,val_seen_synonyms,val_unseen",
                    help="splits of --dataset to read (comma-separated; missing ones are an error)")
     g.add_argument("--device", default="cpu")
+    b = sub.add_parser("baselines", help="habitat-baselines' trainers on a LANav policy: CONFIG [KEY=VALUE ...]")
+    b.add_argument("args", nargs=argparse.REMAINDER, help="CONFIG [KEY=VALUE ...] [--preload MODULE ...]")
 
 
 def goal_names(names_file: str | None, dataset: str | None, splits: str) -> list[str]:
@@ -54,6 +60,10 @@ def goal_names(names_file: str | None, dataset: str | None, splits: str) -> list
 def main(args: argparse.Namespace) -> int:
     from lanav.habitat.goal_cache import encode_names, write_goal_cache
 
+    if args.habitat_command == "baselines":
+        from lanav.habitat.baselines.run import main as run_baselines
+
+        return run_baselines(args.args)
     if args.habitat_command == "goal-cache":
         names = goal_names(args.names, args.dataset, args.splits)
         vecs = encode_names(names, args.encoder, siglip_path=args.siglip_path, device=args.device)
