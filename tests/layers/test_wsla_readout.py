@@ -16,7 +16,9 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from lanav.layers.wsla import WSLAMixer
+import lanav.layers.wsla as wsla
+from lanav.layers.primitives import split_heads
+from lanav.layers.wsla import WSLAMixer, _orthogonal_blocks
 
 D, H, E, B, T = 12, 2, 3, 2, 9
 DK = D // H
@@ -121,3 +123,100 @@ def test_readout_weights_are_softmax_of_lambda():
     u = WSLAMixer(D, H, expand=E, weighting="uniform")
     assert "readout_logits" not in dict(u.named_parameters())
     torch.testing.assert_close(u.readout_weights(), torch.full((E,), 1.0 / E))
+
+
+def test_step_without_grad_reuses_the_fused_weights_and_equals_the_paper():
+    """The acting path (no autograd): fused input weights and expansion cached on the mixer, same numbers."""
+    m = make_mixer(8)
+    x, start = inputs(9)
+    ref = reference(m, x, start)
+    state = m.init_state(B, x.device, x.dtype)
+    with torch.no_grad():
+        for t in range(T):
+            y, state = m.step(x[:, t], state, start[:, t])
+            torch.testing.assert_close(y, ref[:, t], rtol=1e-9, atol=1e-10)
+    assert "_step_in" in m.__dict__ and "_step_exp" in m.__dict__
+
+
+def test_bf16_step_keeps_gates_in_the_work_dtype(monkeypatch):
+    """A bf16 mixer acts in bf16 but hands the kernel float32 gates and state, and answers in bf16."""
+    seen = {}
+    real = wsla.gated_delta_step
+
+    def spy(q, k, v, g, beta, state, **kw):
+        seen.update(g=g.dtype, beta=beta.dtype, state=state.dtype)
+        return real(q, k, v, g, beta, state, **kw)
+
+    monkeypatch.setattr(wsla, "gated_delta_step", spy)
+    m = make_mixer(10).float()
+    mb = make_mixer(10).to(torch.bfloat16)
+    x, start = inputs(11)
+    with torch.no_grad():
+        y, _ = mb.step(x[:, 0].to(torch.bfloat16), mb.init_state(B, x.device, torch.bfloat16), start[:, 0])
+        assert seen == {"g": torch.float32, "beta": torch.float32, "state": torch.float32}
+        y32, _ = m.step(x[:, 0].float(), m.init_state(B, x.device, torch.float32), start[:, 0])
+    assert y.dtype == torch.bfloat16
+    torch.testing.assert_close(y.float(), y32, rtol=5e-2, atol=5e-2)
+
+
+def test_training_form_recomputes_the_expansion_instead_of_keeping_it(monkeypatch):
+    """With E > 1 (E = 2 too) the [B, T, H, E, dk] expansion is checkpointed from CHECKPOINT_MIN_ELEMENTS on:
+    autograd keeps less of it; below that size it is kept (recomputing costs more than it saves)."""
+    kept = []
+
+    def pack(t):
+        kept.append(t.numel())
+        return t
+
+    for E_ in (2, 3):
+        m = WSLAMixer(D, H, expand=E_).double()
+        z = torch.randn(B, T, D, dtype=torch.float64, requires_grad=True)
+        qkv = (m.qkv.q_proj(z), m.qkv.k_proj(z), m.qkv.v_proj(z))
+        kept.clear()
+        with torch.autograd.graph.saved_tensors_hooks(pack, lambda t: t):
+            m._expand_qk(*(split_heads(x, H) for x in qkv[:2]))
+        plain = sum(kept)
+        kept.clear()
+        with torch.autograd.graph.saved_tensors_hooks(pack, lambda t: t):
+            m._features(z, qkv)
+        small = sum(kept)                      # this test's sizes are far below the threshold: kept
+        assert small >= plain, E_
+        monkeypatch.setattr(wsla, "CHECKPOINT_MIN_ELEMENTS", 1)
+        kept.clear()
+        with torch.autograd.graph.saved_tensors_hooks(pack, lambda t: t):
+            q, k, *_ = m._features(z, qkv)
+        gates_only = sum(kept)
+        monkeypatch.undo()
+        assert gates_only < plain, E_
+        assert q.shape == (B, T, H * E_, DK)
+
+
+def test_expansion_blocks_are_the_sign_fixed_q_of_a_gaussian():
+    """W_exp's init: Q of the QR of a Gaussian with R's diagonal made positive (the unique such Q: Haar)."""
+    torch.manual_seed(12)
+    blocks = _orthogonal_blocks(5, 4).double()
+    torch.manual_seed(12)
+    gauss = torch.randn(5, 4, 4).double()
+    eye = torch.eye(4, dtype=torch.float64).expand(5, 4, 4)
+    torch.testing.assert_close(blocks.transpose(-1, -2) @ blocks, eye, atol=1e-6, rtol=0)
+    r = blocks.transpose(-1, -2) @ gauss                   # = R of gauss = blocks R
+    torch.testing.assert_close(r, r.triu(), atol=1e-5, rtol=0)
+    assert (torch.diagonal(r, dim1=-2, dim2=-1) > 0).all()
+
+
+def test_constructor_defaults_options_and_errors():
+    m = WSLAMixer(8, 2)
+    assert (m.layer_idx, m.expand, m.weighting, m.norm, m.chunk_size) == (0, 4, "learned", "head", None)
+    assert m.o_norm.eps == 1e-5 and WSLAMixer(8, 2, norm_eps=1e-3).o_norm.eps == 1e-3
+    c = WSLAMixer(8, 2, expand=2, use_short_conv=True, conv_size=2)
+    assert [conv.kernel_size for conv in c.qkv.convs] == [2, 2, 2]
+    st = c.init_state(3, torch.device("cpu"), torch.float64)
+    assert set(st) == {"S", "conv_q", "conv_k", "conv_v"} and all(x.dtype == torch.float64 for x in st.values())
+    assert st["S"].shape == (3, 4, 4, 4)
+    for kw, msg in ((dict(expand=0), "expand must be a positive int, got 0"),
+                    (dict(expand=2.0), "expand must be a positive int, got 2.0"),
+                    (dict(weighting="max"), "weighting must be one of ('learned', 'uniform'), got 'max'"),
+                    (dict(norm="batch"), "norm must be one of ('head', 'model'), got 'batch'")):
+        with pytest.raises(ValueError) as err:
+            WSLAMixer(8, 2, **kw)
+        assert str(err.value) == msg

@@ -348,3 +348,143 @@ def test_generation_records_the_format_and_source_hash(tiny):
     meta = json.loads((tiny / "generation.json").read_text())
     assert meta["format_version"] == cache.FORMAT_VERSION == dsmod.FORMAT_VERSION
     assert meta["source_hash"] == cache.source_hash()
+
+
+# ----------------------------------------------------------------------------- EpisodeDataset at its edges
+def _hand_split(root: Path, split: str, n_by_scene: dict[str, int]) -> None:
+    """Episodes of real-HM3D-style scenes (no homes needed): scene stem -> number of episodes."""
+    from lanav.sim.ovon_v1 import write_json_gz
+
+    vp = {"agent_state": {"position": [1.0, 0.1, 2.0], "rotation": [0.0, 0.0, 0.0, 1.0]}, "iou": 0.2, "radius": 1.0}
+    write_json_gz(root / split / f"{split}.json.gz", {"episodes": [], "goals_by_category": {}})
+    for stem, n in n_by_scene.items():
+        sid = f"hm3d/val/{stem}/{stem}.basis.glb"
+        eps = [{"episode_id": str(i), "scene_id": sid, "start_position": [0.0, 0.1, 0.0],
+                "start_rotation": [0.0, 0.0, 0.0, 1.0], "object_category": "sofa",
+                "info": {"geodesic_distance": 1.0 + i, "euclidean_distance": 1.0}, "goals": []} for i in range(n)]
+        gbc = {f"{stem}.basis.glb_sofa": [{"object_category": "sofa", "object_id": "1", "position": [1.0, 0.4, 2.0],
+                                           "view_points": [vp]}]}
+        write_json_gz(root / split / "content" / f"{stem}.json.gz", {"episodes": eps, "goals_by_category": gbc})
+
+
+def test_dataset_fields_split_names_and_scenes_root(tmp_path):
+    _hand_split(tmp_path, "val_unseen", {"a": 2, "b": 3})
+    (tmp_path / "val_unseen").rename(tmp_path / "val_unseen_hard")
+    (tmp_path / "val_unseen_hard" / "val_unseen.json.gz").rename(tmp_path / "val_unseen_hard" / "val_unseen_hard.json.gz")
+    ds = EpisodeDataset(str(tmp_path), "val_unseen_hard")
+    assert ds.root == tmp_path and ds.split == "val_unseen" and ds.scenes_root == tmp_path / "scenes"
+    assert len(ds) == 5 and ds.dropped == 0
+    assert ds.scene_ids == ["hm3d/val/a/a.basis.glb", "hm3d/val/b/b.basis.glb"]
+    assert [e.episode_id for e in ds.episodes_of("hm3d/val/b/b.basis.glb")] == ["0", "1", "2"]
+    assert [(e.scene_id.split("/")[2], e.episode_id) for e in ds.episodes] == [("a", "0"), ("a", "1"), ("b", "0"),
+                                                                              ("b", "1"), ("b", "2")]
+    assert EpisodeDataset(tmp_path, "val_unseen", scenes_root=str(tmp_path / "s")).scenes_root == tmp_path / "s"
+    with pytest.raises(ValueError) as err:
+        EpisodeDataset(tmp_path, "test")
+    assert str(err.value) == ("unknown split 'test'; expected one of ('train', 'val_seen', 'val_seen_synonyms', "
+                              "'val_unseen') (or ('val_unseen_easy', 'val_unseen_hard'))")
+    sid = ds.scene_ids[0]
+    with pytest.raises(RuntimeError) as err:
+        ds.home(sid)
+    assert str(err.value) == (f"scene {sid!r} is a real HM3D scene: rendering it needs habitat-sim and the scan, "
+                              "which the embedded simulator does not provide (its episodes and goals load fine)")
+    ds.check_geometry()                      # real scenes are skipped, not an error
+
+
+def test_missing_home_file_named_only_when_built(tiny, tmp_path):
+    import shutil
+
+    shutil.copytree(tiny, tmp_path / "ds")
+    ds = EpisodeDataset(tmp_path / "ds", "val_seen")
+    sid = ds.scene_ids[0]
+    (tmp_path / "ds" / "scenes" / sid).unlink()
+    ds = EpisodeDataset(tmp_path / "ds", "val_seen")           # no geometry check by default
+    with pytest.raises(FileNotFoundError) as err:
+        ds.home(sid)
+    f = sorted((tmp_path / "ds" / "val_seen" / "content").glob("*.json.gz"))[0]
+    assert str(err.value) == f"home file {tmp_path / 'ds' / 'scenes' / sid} for scene {sid!r} (episodes in {f}) not found"
+    with pytest.raises(FileNotFoundError):
+        EpisodeDataset(tmp_path / "ds", "val_seen", validate_geometry=True)
+    good = EpisodeDataset(tiny, "val_seen")
+    assert good.home(sid) is good.home(sid)                  # built once
+
+
+def test_geometry_errors_name_file_episode_and_field(tiny):
+    from dataclasses import replace as dc_replace
+
+    from lanav.sim.dataset import check_episode_geometry
+
+    ds = EpisodeDataset(tiny, "val_seen")
+    e = ds.episodes[0]
+    home = ds.home(e.scene_id)
+    check_episode_geometry(home, e, "f.json.gz")
+    with pytest.raises(DatasetError) as err:
+        check_episode_geometry(home, dc_replace(e, start_position=(0.01, 0.0, 0.01)), "f.json.gz")
+    assert str(err.value) == (f"f.json.gz: episode {e.episode_id!r}: field 'start_position': start (0.010, 0.010) is off "
+                              f"the navigable area of {home.home_id!r}")
+    bad_goal = dc_replace(e.goals[0], view_points=[])
+    with pytest.raises(DatasetError) as err:
+        check_episode_geometry(home, dc_replace(e, goals=[e.goals[0], bad_goal]), "f.json.gz")
+    assert str(err.value) == (f"f.json.gz: episode {e.episode_id!r}: field 'goals.view_points': goal "
+                              f"{bad_goal.object_id!r} has no view points")
+
+
+def test_subset_round_robin_over_unequal_scenes(tmp_path):
+    _hand_split(tmp_path, "train", {"a": 1, "b": 5, "c": 2})
+    ds = EpisodeDataset(tmp_path, "train")
+    for n, per_scene in ((0, (0, 0, 0)), (2, (1, 1, 0)), (3, (1, 1, 1)), (5, (1, 2, 2)), (6, (1, 3, 2)), (8, (1, 5, 2))):
+        sub = ds.subset(n)
+        got = [e.scene_id.split("/")[2] for e in sub.episodes]
+        assert tuple(got.count(s) for s in "abc") == per_scene, n
+        assert len({id(e) for e in sub.episodes}) == len(sub.episodes)          # no episode twice
+        idx = [ds.episodes.index(e) for e in sub.episodes]
+        assert idx == sorted(idx)
+    assert len(ds.subset(100).episodes) == 8
+    with pytest.raises(ValueError) as err:
+        ds.subset(-1)
+    assert str(err.value) == "subset size must be >= 0, got -1"
+
+
+def test_within_keeps_order_and_names_the_shortest(tmp_path):
+    _hand_split(tmp_path, "train", {"a": 3, "b": 2})      # geodesic distances 1, 2, 3 and 1, 2
+    ds = EpisodeDataset(tmp_path, "train")
+    near = ds.within(2.0)
+    assert [e.geodesic_distance for e in near.episodes] == [1.0, 2.0, 1.0, 2.0] and near.dropped == 1
+    assert ds.dropped == 0 and len(ds.episodes) == 5
+    for bad in (0.0, -1.0):
+        with pytest.raises(ValueError) as err:
+            ds.within(bad)
+        assert str(err.value) == f"max start distance must be > 0 metres (or None), got {bad}"
+    with pytest.raises(ValueError) as err:
+        ds.within(0.5)
+    assert str(err.value) == f"no episode of split 'train' in {tmp_path} starts within 0.5 m (of 5; shortest 1.00 m)"
+
+
+def test_config_dataset_root_wiring(tmp_path, monkeypatch, capsys):
+    from lanav.config import DataConfig
+
+    calls = []
+    monkeypatch.setattr(dsmod, "default_dataset", lambda root, **kw: calls.append((root, kw)) or tmp_path / "made")
+    data = DataConfig(root=str(tmp_path), style="default", max_start_distance=4.0, goal_out_of_sight=True,
+                      sizes={"train": [2, 3]})
+    assert dsmod.config_dataset_root(data) == tmp_path / "made"
+    assert calls[-1] == (str(tmp_path), dict(style="default", sizes={"train": (2, 3)}, progress=False,
+                                             max_geodesic=4.0, goal_out_of_sight=True))
+    assert capsys.readouterr().err == ""
+    dsmod.config_dataset_root(data, style="hssd", progress=True)          # another style: never the given root
+    assert calls[-1][0] is None and calls[-1][1]["style"] == "hssd" and calls[-1][1]["progress"] is True
+    gone = DataConfig(root=str(tmp_path / "gone"))
+    dsmod.config_dataset_root(gone)
+    assert calls[-1][0] is None and calls[-1][1]["sizes"] is None
+    assert capsys.readouterr().err == (f"lanav: dataset {tmp_path / 'gone'} of the config does not exist here; using "
+                                       "the embedded default dataset generated with the same settings\n")
+
+
+def test_home_of_a_scene_without_episodes_in_this_split_loads(tiny):
+    """A home file the split's episodes do not use (here a train home asked of val_seen) loads: there is no
+    episode geometry to check against it."""
+    train_scene = EpisodeDataset(tiny, "train").scene_ids[0]
+    val = EpisodeDataset(tiny, "val_seen")
+    assert train_scene not in val.scene_ids
+    home = val.home(train_scene)
+    assert home.home_id == EpisodeDataset(tiny, "train").home(train_scene).home_id

@@ -147,7 +147,8 @@ def spl_batch(success: np.ndarray, d0: np.ndarray, path_length: np.ndarray) -> n
     denom = np.maximum(d0, path_length)
     with np.errstate(invalid="ignore", divide="ignore"):
         v = np.where(denom > 0, d0 / np.where(denom > 0, denom, 1.0), 1.0)
-    return success * v
+    # a failed episode scores 0 even where d0 / max(d0, L) is undefined (an unreachable start: inf / inf)
+    return np.where(success > 0, success * v, 0.0)
 
 
 def soft_spl_batch(d: np.ndarray, d0: np.ndarray, path_length: np.ndarray) -> np.ndarray:
@@ -173,6 +174,8 @@ def reward_one(d_prev, d, collided, success, slack, collision, distance_scale, s
 @nb.njit(cache=True)
 def spl_one(success, d0, path_length):
     """:func:`spl_batch` of one env."""
+    if not success > 0:
+        return 0.0
     denom = d0 if d0 >= path_length else path_length
     return success * (d0 / denom if denom > 0 else 1.0)
 
