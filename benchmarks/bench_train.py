@@ -12,12 +12,14 @@ Cases (offline encoders everywhere: cached MiniLM text; images as each case says
 Columns "steps/s" (wall) and "/cpu-s" (env steps per second of this process's CPU time: on a shared
 machine the wall rate understates a dedicated one). Each case runs ``--warmup`` untimed updates then ``--updates`` timed ones per stage, from a fresh
 trainer (the default dataset is generated first if needed, outside the timing). Columns: env
-steps/s, and shares of the iteration in simulation (env.step), the expert (DAgger labels), encoders
-(encode_obs: text cache, frozen features), policy forward while acting, and in the update the
+steps/s, and shares of the iteration in simulation (env.step), the expert (DAgger labels; the part not
+hidden behind encoding and acting, where the collector queries it on its worker thread), encoders
+(encode_obs: text cache, frozen features), policy forward while acting, writing the step into the
+rollout (store), and in the update the
 forward (backbone.forward over [rows, l], the chunked form), backward, gradient all-reduce and
 optimiser. The target is simulation < 20% of an iteration. Homes and the training split's goal
-distance fields are built before the timing (``--cold-fields``: not the fields), because a run pays
-for each once and then finds them cached, while a few timed updates would charge those one-time
+distance fields are built, and every home is added to the renderer's atlas, before the timing
+(``--cold-fields``: not the fields), because a run pays for each once and then finds them cached, while a few timed updates would charge those one-time
 first-use misses to every iteration.
 """
 
@@ -46,7 +48,7 @@ CASES = {
     "paper_l500": ["model.d_model=512", "model.n_layers=4", "rollout.num_envs=32", "model.context_length=500",
                    "model.cnn.out_dim=256", "model.cnn.channels=[32, 64, 64]"],
 }
-PHASES = ("sim", "expert", "encoders", "act", "forward", "backward", "allreduce", "optimizer")
+PHASES = ("sim", "expert", "encoders", "act", "store", "forward", "backward", "allreduce", "optimizer")
 
 
 def warm_goal_fields(ds) -> dict:
@@ -80,8 +82,11 @@ def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: 
     with tempfile.TemporaryDirectory() as out:
         tr = Trainer(cfg, out_dir=out, **kw)
         ds = getattr(tr.env, "dataset", None)
+        atlas = getattr(tr.env, "atlas", None)
         for sid in getattr(ds, "scene_ids", []):   # build every home now: lazy loading is not per-step sim cost
-            ds.home(sid)
+            home = ds.home(sid)
+            if atlas is not None:                  # nor is adding it to the renderer's atlas (~15 ms a home, once)
+                atlas.index(home)
         fields = warm_goal_fields(ds) if warm_fields and ds is not None else {"fields": 0, "seconds": 0.0}
         opt = tr.make_optimizer(stage)
         n_updates = tr.stage_updates(stage)

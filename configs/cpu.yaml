@@ -14,6 +14,14 @@ model:
   context_length: 32
   prev_action_dim: 32
   image_encoder: aligned       # frozen; 32x32 input (the tower was trained at this camera)
+  # the tower's hidden grid cell by cell (16 cells x 96) instead of its mean, each cell projected to 8 by
+  # a trainable Linear + ReLU shared by the cells: where things are, not only what is in view (1,553
+  # stored floats per step, 6.2 kB). Pilots (100k steps, 200 episodes, seeds 0 / 1): 19.5 / 17.0 % SR vs
+  # 13.0 % (seed 0) for the mean-pooled features; this preset, 300k steps, 300 episodes, seeds 0 / 1 / 2:
+  # 20.1 +- 6.8 % SR (mean-pooled: 11.7 +- 9.0 %); README "Main job results". Old checkpoints (pooled)
+  # load with model.aligned_features=pooled model.aligned_cell_dim=0 (their saved config says so).
+  aligned_features: grid
+  aligned_cell_dim: 8
   text_encoder: minilm
   cnn:                         # used only with image_encoder: cnn
     channels: [16, 32, 32]

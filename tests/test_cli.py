@@ -84,3 +84,23 @@ def test_the_installed_entry_point_exits_2_with_one_line(tmp_path):
                        capture_output=True, text=True, env=env, timeout=120)
     assert r.returncode == 2, r.stderr
     assert r.stderr.count("\n") == 1 and "model.bogus" in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_a_missing_optional_package_is_one_line_naming_its_install(monkeypatch, capsys):
+    fake_command(monkeypatch, ModuleNotFoundError("No module named 'habitat'", name="habitat"))
+    assert cli.main(["boom"]) == 2
+    line = one_error_line(capsys, "boom")
+    assert line.startswith("lanav boom: error: this needs habitat-lab, the habitat extra: pip install -e \".[habitat]\"")
+    assert "module 'habitat' is not installed" in line
+
+
+def test_a_missing_submodule_of_an_optional_package_names_the_package(monkeypatch, capsys):
+    fake_command(monkeypatch, ModuleNotFoundError("No module named 'habitat_baselines.rl'", name="habitat_baselines.rl"))
+    assert cli.main(["boom"]) == 2
+    assert "habitat-baselines: pip install --no-deps" in one_error_line(capsys, "boom")
+
+
+def test_any_other_missing_module_is_a_bug(monkeypatch):
+    fake_command(monkeypatch, ModuleNotFoundError("No module named 'nosuchthing'", name="nosuchthing"))
+    with pytest.raises(ModuleNotFoundError, match="nosuchthing"):
+        cli.main(["boom"])

@@ -12,7 +12,9 @@ given>``, and exit status 2; ``lanav --debug <command> ...`` shows the traceback
 is what the project's checks raise for bad input -- ``ValueError`` and its subclasses (``ConfigError``,
 ``CheckpointError``, ``DatasetError``, the shape checks of ``lanav.ops.checks``), a path that does not
 exist or cannot be read (``FileNotFoundError``, ``NotADirectoryError``, ``IsADirectoryError``,
-``PermissionError``), and ``SystemExit("message")``. Anything else is a bug and keeps its traceback.
+``PermissionError``), and ``SystemExit("message")``; so is a missing optional package that a chosen
+backend or tool needs (``OPTIONAL_PACKAGES``: habitat-lab, habitat-baselines, habitat-sim), named with
+how to install it. Anything else is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
@@ -50,6 +52,15 @@ def _available() -> dict[str, object]:
 # What bad input raises (see the module docstring); everything else is a bug and shows its traceback.
 USER_ERRORS: tuple[type[BaseException], ...] = (
     ValueError, FileNotFoundError, NotADirectoryError, IsADirectoryError, PermissionError)
+
+
+# Optional packages a command may need (their top-level module -> how to get it): a ModuleNotFoundError
+# for one of them is a user error naming the install, any other missing module is a bug.
+OPTIONAL_PACKAGES: dict[str, str] = {
+    "habitat": 'habitat-lab, the habitat extra: pip install -e ".[habitat]" (docs/habitat.md)',
+    "habitat_baselines": "habitat-baselines: pip install --no-deps habitat-baselines==0.3.320260507 (docs/habitat.md)",
+    "habitat_sim": "habitat-sim, from conda (docs/habitat.md, 'HM3D-OVON with habitat-sim')",
+}
 
 
 def _habitat_backend():
@@ -90,6 +101,11 @@ def main(argv: list[str] | None = None) -> int:
         return int(args._main(args) or 0)
     except USER_ERRORS as e:
         return _user_error(args.command, e)
+    except ModuleNotFoundError as e:
+        need = OPTIONAL_PACKAGES.get((e.name or "").split(".")[0])
+        if need is None:
+            raise
+        return _user_error(args.command, f"this needs {need}; module {e.name!r} is not installed")
     except SystemExit as e:
         if isinstance(e.code, str):  # raise SystemExit("message"): a user error too, but exit 2 and our format
             return _user_error(args.command, e.code)

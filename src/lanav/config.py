@@ -77,9 +77,16 @@ class ModelConfig:
     d_model: int = 512                       # d
     n_layers: int = 4
     context_length: int = 100                # l: the backbone's window; also the rollout length by default
-    prev_action_dim: int = 32                # Embedding(7, 32); index 0 = start token
+    prev_action_dim: int = 32                # Embedding(7, 32); index 0 = start token; 0: the policy does not read
+                                             # its previous action (episode starts still reset its memory)
     image_encoder: Literal["cnn", "aligned", "siglip"] = "cnn"
     aligned_path: Optional[str] = None       # image_encoder "aligned": tower file (None: the one shipped in the package)
+    # image_encoder "aligned": what the policy reads of the tower's hidden grid (lanav.encoders.aligned):
+    # "pooled" its mean over the 4x4 cells (113 floats per step), "grid" every cell (1,553 floats)
+    aligned_features: Literal["pooled", "grid"] = "pooled"
+    # with aligned_features "grid": a trainable per-cell projection hidden -> this many features (+ ReLU)
+    # in the policy, shared by the cells, before the fusion (0: the raw grid goes into the fusion)
+    aligned_cell_dim: int = 0
     text_encoder: Literal["minilm", "siglip", "hash"] = "minilm"   # "hash": offline bag-of-words, tests only
     text_dim: int = 384                      # only for text_encoder "hash" (others report their own size)
     text_prefetch: Literal["vocabulary", "none"] = "vocabulary"  # batch-encode the benchmark's goal names on first use
@@ -207,7 +214,7 @@ class DaggerConfig:
     """Stage 1: the student acts, the loss is -log pi(a_expert)."""
 
     total_steps: int = 150_000_000           # env steps over all ranks
-    expert: Literal["teacher", "oracle", "seeker"] = "teacher"
+    expert: Literal["teacher", "oracle", "seeker", "committed", "approach"] = "teacher"
     beta: float = 0.0                        # probability of executing the expert's action (OVON: 0)
     beta_decay: float = 1.0                  # beta <- beta * beta_decay after every update
     epochs: int = 1
@@ -215,6 +222,12 @@ class DaggerConfig:
     lr: Optional[float] = None               # None -> optim.lr
     inflection_weight: float = 1.0           # loss weight of steps where the expert's action changes (Habitat-Web: 3.48)
     entropy_coef: float = 0.0                # entropy bonus in the DAgger loss
+    # past rollouts whose rows each update also trains on (DAgger's aggregated dataset, bounded;
+    # lanav.train.replay); 0: the current rollout only. epochs passes over replay + 1 rollouts.
+    replay: int = 0
+    # probability per step of executing a random non-STOP action instead (DART-style noise injection,
+    # lanav.train.rollout.perturbed_actions): more recovery states for the expert to label; 0: off
+    perturb: float = 0.0
 
 
 @dataclass
@@ -584,7 +597,7 @@ def load_preset_dict(name_or_path: str | os.PathLike, _seen: tuple[Path, ...] = 
     return data
 
 
-_POSITIVE = ("model.d_model", "model.n_layers", "model.context_length", "model.prev_action_dim", "model.cnn.out_dim",
+_POSITIVE = ("model.d_model", "model.n_layers", "model.context_length", "model.cnn.out_dim",
              "rollout.num_envs", "dagger.epochs", "dagger.num_mini_batch", "ppo.ppo_epoch", "ppo.num_mini_batch",
              "eval.num_envs", "sim.width", "sim.height", "sim.max_steps")
 
@@ -599,10 +612,17 @@ def validate_config(cfg: Config, check_schedule: bool = True) -> Config:
             obj = getattr(obj, part)
         if obj < 1:
             raise ConfigError(f"config key {key!r} must be >= 1, got {obj!r}")
+    if cfg.model.prev_action_dim < 0:
+        raise ConfigError(f"config key 'model.prev_action_dim' must be >= 0 (0: no previous-action input), "
+                          f"got {cfg.model.prev_action_dim!r}")
+    if cfg.model.aligned_cell_dim < 0:
+        raise ConfigError(f"config key 'model.aligned_cell_dim' must be >= 0, got {cfg.model.aligned_cell_dim!r}")
     if cfg.rollout.length is not None and cfg.rollout.length < 1:
         raise ConfigError(f"config key 'rollout.length' must be >= 1 or null, got {cfg.rollout.length!r}")
     if not cfg.stages:
         raise ConfigError("config key 'stages' must name at least one stage ('dagger', 'ppo')")
+    if not 0.0 <= cfg.dagger.perturb <= 1.0:
+        raise ConfigError(f"config key 'dagger.perturb' must lie in [0, 1], got {cfg.dagger.perturb!r}")
     if not 0.0 <= cfg.dagger.beta <= 1.0:
         raise ConfigError(f"config key 'dagger.beta' must lie in [0, 1], got {cfg.dagger.beta!r}")
     if check_schedule:

@@ -36,6 +36,14 @@ def _box_home(obj_rgb=(0.9, 0.1, 0.1), elevation=0.0):
                                                               elevation, 0)])
 
 
+def _aligned_tiny(path, *extra):
+    """The tiny preset with the aligned tower file ``path`` (hash texts of MiniLM's size) and ``extra`` overrides."""
+    from lanav.config import load_config
+
+    return load_config("tiny", ["model.image_encoder=aligned", f"model.aligned_path={path}", "model.text_encoder=hash",
+                                "model.text_dim=384", "model.cnn.goal_film=false", *extra])
+
+
 @pytest.mark.parametrize("tilt", [0.0, math.radians(30.0), -math.radians(30.0)])
 @pytest.mark.parametrize("elevation", [0.0, 0.7])
 def test_render_labels_mark_exactly_the_object_pixels(tilt, elevation):
@@ -129,14 +137,13 @@ def test_aligned_encoder_features_are_the_goal_logits():
 
 def test_policy_stores_frozen_aligned_features_and_never_trains_the_tower(tmp_path):
     """image_encoder=aligned: the rollout stores features (not frames), no tower parameter is trained."""
-    from lanav.config import load_config
     from lanav.policy import LANavPolicy
 
     torch.manual_seed(0)
     path = tmp_path / "t.safetensors"
     save_tower(AlignedImageTower(width=8, hidden=16), path, {})
-    cfg = load_config("tiny", ["model.image_encoder=aligned", f"model.aligned_path={path}", "model.text_encoder=hash",
-                               "model.text_dim=384", "model.cnn.goal_film=false"])
+    cfg = _aligned_tiny(path, "model.aligned_features=pooled",
+                               "model.aligned_cell_dim=0")
     pol = LANavPolicy(cfg.model)
     assert not any("tower" in k for k in pol.state_dict())
     obs = {"rgb": np.random.default_rng(0).integers(0, 256, (2, 32, 32, 3), dtype=np.uint8),
@@ -228,3 +235,117 @@ def test_labelled_home_frames_label_the_objects_with_the_given_labels():
     assert set(np.unique(fr.category)) <= {-1, 5} and (fr.category == 5).any()
     with pytest.raises(ValueError, match="one label array per home"):
         labelled_home_frames([_box_home()], [], 4, SimConfig(width=32, height=32))
+
+
+def test_aligned_grid_features_keep_every_cell():
+    """features="grid": the same logits and max, then the hidden grid cell by cell (its mean is "pooled")."""
+    torch.manual_seed(0)
+    t = AlignedImageTower(width=8, hidden=16).eval()
+    pooled, grid = AlignedImageEncoder(t), AlignedImageEncoder(t, "grid")
+    x = torch.randint(0, 256, (3, 32, 32, 3), dtype=torch.uint8)
+    g = torch.nn.functional.normalize(torch.randn(3, 384), dim=-1)
+    fp, fg = pooled(x, g), grid(x, g)
+    assert grid.cell_grid == (16, 16) and pooled.cell_grid is None
+    assert fg.shape == (3, grid.out_dim) == (3, 16 + 1 + 16 * 16)
+    assert torch.equal(fg[:, :17], fp[:, :17])
+    cells = fg[:, 17:].reshape(3, 16, 16)
+    assert torch.allclose(cells, t.hidden_grid(x))
+    assert torch.allclose(cells.mean(1), fp[:, 17:], atol=1e-6)
+    with pytest.raises(ValueError, match="pooled.*grid"):
+        AlignedImageEncoder(t, "cells")
+
+
+def _grid_policy(tmp_path, cell_dim):
+    from lanav.policy import LANavPolicy
+
+    path = tmp_path / "t.safetensors"
+    save_tower(AlignedImageTower(width=8, hidden=16), path, {})
+    cfg = _aligned_tiny(path, "model.aligned_features=grid",
+                               f"model.aligned_cell_dim={cell_dim}")
+    return cfg, LANavPolicy(cfg.model)
+
+
+@pytest.mark.parametrize("cell_dim", [0, 4])
+def test_policy_with_grid_features_stores_them_and_projects_cells(tmp_path, cell_dim):
+    """The rollout stores the grid features computed at acting time; the update reads the stored features
+    (it never runs the tower: a tower that raises in the update does not break it); the per-cell projection
+    is trained, the tower never; act step by step equals evaluate_actions over the sequence."""
+    torch.manual_seed(0)
+    cfg, pol = _grid_policy(tmp_path, cell_dim)
+    assert not any("tower" in k for k in pol.state_dict())
+    assert ("cell_proj.weight" in pol.state_dict()) == bool(cell_dim)
+    fused = 17 + 16 * (cell_dim or 16) + 384 + cfg.model.prev_action_dim
+    assert pol.fuse.in_features == fused
+    rng = np.random.default_rng(0)
+    steps, state, actions = [], pol.initial_state(2), []
+    logps = []
+    for t in range(3):
+        obs = {"rgb": rng.integers(0, 256, (2, 32, 32, 3), dtype=np.uint8), "goal": np.array(["chair", "sofa"]),
+               "prev_action": np.array([-1, 1]) if t == 0 else actions[-1].numpy()}
+        out = pol.act(obs, state)
+        assert out.inputs.image.shape == (2, 17 + 16 * 16) and out.inputs.image.dtype == torch.float32
+        state = out.state
+        steps.append(out.inputs)
+        actions.append(out.action)
+        logps.append(out.log_prob)
+    seq = type(steps[0]).stack(steps)
+    tower = pol._image.tower
+    tower.hidden_grid = None   # the update must not need the tower
+    ev = pol.evaluate_actions(seq, torch.stack(actions, 1))
+    assert torch.allclose(ev.log_probs, torch.stack(logps, 1), atol=1e-5)
+    ev.log_probs.sum().backward()
+    assert all(p.grad is None for p in tower.parameters())
+    if cell_dim:
+        assert pol.cell_proj.weight.grad is not None and pol.cell_proj.weight.grad.abs().sum() > 0
+
+
+def test_cell_projection_needs_grid_features(tmp_path):
+    from lanav.config import load_config
+    from lanav.policy import LANavPolicy
+
+    path = tmp_path / "t.safetensors"
+    save_tower(AlignedImageTower(width=8, hidden=16), path, {})
+    cfg = _aligned_tiny(path, "model.aligned_cell_dim=4",
+                               "model.aligned_features=pooled")
+    with pytest.raises(ValueError, match="aligned_features=grid"):
+        LANavPolicy(cfg.model)
+    # another encoder ignores the aligned encoder's option (as the aligned one ignores model.cnn)
+    cnn = load_config("tiny", ["model.aligned_cell_dim=4"])
+    assert cnn.model.image_encoder == "cnn" and not hasattr(LANavPolicy(cnn.model), "cell_proj")
+
+
+def test_pooled_checkpoint_into_a_grid_policy_fails_clearly(tmp_path):
+    """A checkpoint of the pooled-feature policy loaded into a grid policy: a clear shape error, not garbage."""
+    from lanav.eval.checkpoint import CheckpointError, load_checkpoint, load_weights, save_checkpoint
+    from lanav.policy import LANavPolicy
+
+    path = tmp_path / "t.safetensors"
+    save_tower(AlignedImageTower(width=8, hidden=16), path, {})
+    base = ["model.aligned_features=pooled", "model.aligned_cell_dim=0"]
+    old = LANavPolicy(_aligned_tiny(path, *base).model)
+    save_checkpoint(tmp_path / "ck", model=old, counters={}, config=_aligned_tiny(path, *base))
+    new = LANavPolicy(_aligned_tiny(path, *base, "model.aligned_features=grid", "model.aligned_cell_dim=4").model)
+    with pytest.raises((CheckpointError, ValueError), match="fuse"):
+        load_weights(new, load_checkpoint(tmp_path / "ck"))
+
+
+def test_checkpoint_from_before_the_grid_option_loads_as_pooled(tmp_path):
+    """A checkpoint whose saved config predates model.aligned_features / aligned_cell_dim (the keys absent)
+    is rebuilt with the pooled features it was trained on, and its weights load."""
+    from lanav.config import to_dict
+    from lanav.eval.checkpoint import save_checkpoint
+    from lanav.eval.loading import load_policy
+    from lanav.policy import LANavPolicy
+
+    path = tmp_path / "t.safetensors"
+    save_tower(AlignedImageTower(width=8, hidden=16), path, {})
+    cfg = _aligned_tiny(path, "model.aligned_features=pooled",
+                               "model.aligned_cell_dim=0")
+    old = LANavPolicy(cfg.model)
+    saved = to_dict(cfg)
+    del saved["model"]["aligned_features"], saved["model"]["aligned_cell_dim"]
+    save_checkpoint(tmp_path / "ck", model=old, counters={}, config=saved)
+    loaded = load_policy(tmp_path / "ck")
+    assert loaded.config.model.aligned_features == "pooled" and loaded.policy.image_dim == 16 + 1 + 16
+    for k, v in old.state_dict().items():
+        assert torch.equal(v, loaded.policy.state_dict()[k])

@@ -13,9 +13,10 @@ import pytest
 from lanav.sim import experts, geodesic
 from lanav.sim.agent import step_agents_flat
 from lanav.sim.env import OVONEnv
+from lanav.sim.goal_fields import GOAL_FIELDS, GoalFieldCache
 from lanav.sim.metrics import RewardConfig, goal_targets, soft_spl_batch, spl_batch, update_batch
 from lanav.sim.types import MOVE_FORWARD, STOP, TURN_LEFT, SimConfig
-from lanav.sim.vector_env import OVONVectorEnv, _GoalFieldCache, reward_config_from
+from lanav.sim.vector_env import OVONVectorEnv, reward_config_from
 
 from tests.fakes.homes import corridor_dataset, rooms_dataset
 
@@ -250,7 +251,7 @@ def test_goal_field_cache_is_lru_and_bounded_by_bytes():
     assert len(pairs) >= 3
     one = experts.goal_field(pairs[0][1], pairs[0][2])
     size = one.nbytes + one.targets.nbytes
-    cache = _GoalFieldCache(max_bytes=2 * size + size // 2)         # room for two fields of this size
+    cache = GoalFieldCache(max_bytes=2 * size + size // 2)         # room for two fields of this size
     f0 = cache.get(pairs[0][1], pairs[0][2], goal_targets(pairs[0][2]))
     assert cache.get(pairs[0][1], pairs[0][2], goal_targets(pairs[0][2])) is f0          # a hit: the same field
     np.testing.assert_array_equal(f0, geodesic.distance_field(pairs[0][1], goal_targets(pairs[0][2])))
@@ -260,6 +261,21 @@ def test_goal_field_cache_is_lru_and_bounded_by_bytes():
     keys = list(cache._d)
     assert cache.bytes <= cache.max_bytes and len(cache) == 2
     assert keys[0][2] == goal_targets(pairs[0][2]).tobytes() and keys[1][2] == goal_targets(pairs[2][2]).tobytes()
+
+
+def test_experts_share_the_env_goal_fields():
+    """The oracle and the teacher of an episode read the very field the env's reset fetched (one
+    process-wide cache): building them computes no second Dijkstra."""
+    ds = rooms_dataset(6, seed=5)
+    env = OVONVectorEnv(ds, 3, CFG, seed=2, shuffle=True)
+    env.reset()
+    before = GOAL_FIELDS.computed
+    env.expert_action("oracle")
+    env.expert_action("teacher")
+    assert GOAL_FIELDS.computed == before
+    for i in range(3):
+        assert env._experts[i]["oracle"].field is env._fields[i]
+        assert env._experts[i]["teacher"].goal is env._fields[i]
 
 
 def test_final_position_is_the_pose_after_the_last_action():

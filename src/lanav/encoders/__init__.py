@@ -36,7 +36,7 @@ def build_image_encoder(model_cfg, device="cpu", goal_dim: int = 0) -> ImageEnco
             raise ValueError(f"model.image_encoder 'aligned' is aligned to MiniLM's 384-d texts; the text encoder "
                              f"gives {goal_dim}-d embeddings (use model.text_encoder=minilm)")
         tower, _ = load_tower(getattr(model_cfg, "aligned_path", None) or DEFAULT_FILE, device)
-        return AlignedImageEncoder(tower)
+        return AlignedImageEncoder(tower, getattr(model_cfg, "aligned_features", "pooled"))
     if kind == "siglip":
         from lanav.encoders.siglip import SiglipImageEncoder, load_siglip
 

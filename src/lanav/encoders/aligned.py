@@ -18,8 +18,9 @@ Architecture (32x32 input, G = 4; chosen for acting speed: ~2.6 M multiply-adds 
     logit(c, text) = exp(s) * <z_c, t> + beta               (SigLIP: learned scale s and bias beta)
 
 The policy reads (``AlignedImageEncoder``) the goal's logit in every cell, their maximum, and the
-mean-pooled hidden grid: goal-conditioned features computed once per step at acting time, which is
-what a rollout stores (``(G*G + 1 + k)`` floats per step).
+hidden grid, mean-pooled (``features="pooled"``, ``G*G + 1 + k`` floats per step) or cell by cell
+(``"grid"``, ``G*G + 1 + G*G*k``): goal-conditioned features computed once per step at acting time,
+which is what a rollout stores.
 
 A saved tower is a safetensors file whose metadata holds its provenance (what it was trained on,
 how, the fingerprint of the renderer / homes / vocabulary it saw, and the SHA-256 of its tensors);
@@ -167,22 +168,37 @@ def load_tower(path: str | Path = DEFAULT_FILE, device="cpu") -> tuple[AlignedIm
     return tower.to(device), json.loads(meta["provenance"])
 
 
+FEATURES = ("pooled", "grid")
+
+
 class AlignedImageEncoder(ImageEncoder):
     """The frozen aligned tower as the policy's image encoder (goal-aligned: it needs the goal embedding).
 
-    ``forward(rgb [B, H, W, 3], goal [B, 384]) -> [B, G*G + 1 + hidden]``: the goal's SigLIP logit in
-    each cell, clip(logit, +-8) / 4 (row-major, top-left first; > 0: the tower says the goal is
-    there), their maximum, then the mean-pooled hidden grid.
+    ``forward(rgb [B, H, W, 3], goal [B, 384]) -> [B, out_dim]``: the goal's SigLIP logit in each cell,
+    clip(logit, +-8) / 4 (row-major, top-left first; > 0: the tower says the goal is there), their
+    maximum, then the hidden grid (G = 4, k = hidden):
+
+        features="pooled"   its mean over the cells                 out_dim = G*G + 1 + k        (113)
+        features="grid"     every cell, row-major, [cell, k] flat   out_dim = G*G + 1 + G*G*k    (1,553)
+
+    "pooled" says what is in view but not where; "grid" keeps where (walls, floor, openings: the
+    geometry a shortest-path label depends on). With "grid", ``cell_grid = (G*G, k)`` tells the
+    policy that the last G*G*k features are G*G cells of k, which it may project per cell
+    (``LANavPolicy``, ``model.aligned_cell_dim``); with "pooled" ``cell_grid`` is None.
     """
 
     trainable = False
     goal_aligned = True
 
-    def __init__(self, tower: AlignedImageTower):
+    def __init__(self, tower: AlignedImageTower, features: str = "pooled"):
         super().__init__()
+        if features not in FEATURES:
+            raise ValueError(f"aligned image features must be one of {FEATURES}, got {features!r}")
         self.tower = tower.eval().requires_grad_(False)
+        self.features = features
         g2 = tower.grid * tower.grid
-        self.out_dim = int(g2 + 1 + tower.hidden)
+        self.cell_grid: tuple[int, int] | None = (g2, int(tower.hidden)) if features == "grid" else None
+        self.out_dim = int(g2 + 1 + (g2 * tower.hidden if features == "grid" else tower.hidden))
 
     @torch.no_grad()
     def forward(self, rgb: Tensor, goal: Tensor | None = None) -> Tensor:  # type: ignore[override]
@@ -191,13 +207,30 @@ class AlignedImageEncoder(ImageEncoder):
             raise ValueError(f"the aligned image encoder needs the goal embedding [B, {self.tower.text_dim}] = "
                              f"[{rgb.shape[0]}, {self.tower.text_dim}], got {got}")
         h = self.tower.hidden_grid(rgb)                                   # [B, G*G, k]
-        z = self.tower.embed(h)                                            # [B, G*G, 384]
-        g = goal.to(z.dtype)
+        cos = goal_cosines(self.tower, h, goal).to(h.dtype)               # [B, G*G]
         # the SigLIP logit (0: the tower's decision boundary), clipped to +-8 and divided by 4 so
         # that these few inputs have about unit scale beside the hidden features
-        logit = self.tower.scale_logits(torch.einsum("bcd,bd->bc", z, g)).clamp(-LOGIT_CLIP, LOGIT_CLIP) / LOGIT_DIV
-        return torch.cat([logit, logit.max(-1, keepdim=True).values, h.mean(1)], dim=-1)
+        logit = self.tower.scale_logits(cos).clamp(-LOGIT_CLIP, LOGIT_CLIP) / LOGIT_DIV
+        hidden = h.flatten(1) if self.features == "grid" else h.mean(1)
+        return torch.cat([logit, logit.max(-1, keepdim=True).values, hidden], dim=-1)
 
 
-__all__ = ["AlignedImageTower", "AlignedImageEncoder", "load_tower", "save_tower", "read_metadata",
-           "tensors_sha256", "TowerFileError", "DEFAULT_FILE", "FORMAT"]
+def goal_cosines(tower: AlignedImageTower, h: Tensor, goal: Tensor) -> Tensor:
+    """<z_c, g> of every cell's unit embedding z_c = normalize(U r_c + b), r_c = V h_c + c, with one goal
+    per row: h [B, C, hidden], goal [B, 384] -> float64 [B, C], without forming the [B, C, 384] embeddings.
+
+    With the low-rank head (rank r): <U r + b, g> = r . (U^T g) + b . g and
+    |U r + b|^2 = r^T (U^T U) r + 2 r . (U^T b) + b . b, all r-dimensional (measured: the encoder on 32
+    frames 3.3 -> 3.0 ms, one thread, shared machine). Computed in float64, so the
+    result is at least as close to the exact cosine as the float32 embedding path (tested); the division
+    guards |U r + b| as ``F.normalize`` does (eps 1e-12)."""
+    lin_r, lin_t = tower.head[0], tower.head[1]
+    r = lin_r(h).double()                                                 # [B, C, rank]
+    U, b, g = lin_t.weight.double(), lin_t.bias.double(), goal.double()  # [384, rank], [384], [B, 384]
+    num = (r * (g @ U).unsqueeze(1)).sum(-1) + (g @ b).unsqueeze(1)       # [B, C]
+    sq = ((r @ (U.T @ U)) * r).sum(-1) + 2.0 * (r @ (U.T @ b)) + b @ b    # [B, C]
+    return num / sq.clamp_min(0.0).sqrt().clamp_min(1e-12)
+
+
+__all__ = ["AlignedImageTower", "AlignedImageEncoder", "goal_cosines", "load_tower", "save_tower", "read_metadata",
+           "tensors_sha256", "TowerFileError", "DEFAULT_FILE", "FORMAT", "FEATURES"]

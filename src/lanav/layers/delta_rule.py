@@ -32,7 +32,8 @@ class ChunkedDeltaMixer(nn.Module):
     """The training form shared by the delta-rule mixers (DeltaNet, Gated DeltaNet, WSLA): inputs (with the
     optional short conv) -> ``_features`` (q, k, v, g, beta over the kernel's heads) -> one chunked kernel call
     -> ``_output`` (readout, norm, gate, projection). Subclasses define ``qkv``, ``_features``, ``_output``,
-    ``chunk_size`` and their own one-token ``step``."""
+    ``chunk_size`` (None: the kernel picks it by head size, ``ops.gated_delta_rule.chunk.auto_chunk_size``) and
+    their own one-token ``step``."""
 
     def forward(self, x: Tensor, state: dict[str, Tensor], episode_start: Tensor | None
                 ) -> tuple[Tensor, dict[str, Tensor]]:
@@ -48,7 +49,8 @@ class DeltaRuleMixer(ChunkedDeltaMixer):
     """DeltaNet (``gated=False``) or Gated DeltaNet (``gated=True``) token mixer; see the module docstring."""
 
     def __init__(self, d_model: int, num_heads: int = 4, *, layer_idx: int = 0, gated: bool = True,
-                 use_short_conv: bool = False, conv_size: int = 4, chunk_size: int = 64, norm_eps: float = 1e-5):
+                 use_short_conv: bool = False, conv_size: int = 4, chunk_size: int | None = None,
+                 norm_eps: float = 1e-5):
         super().__init__()
         self.d_model, self.num_heads, self.layer_idx = d_model, num_heads, layer_idx
         self.head_dim = check_heads(d_model, num_heads)

@@ -5,7 +5,9 @@ concatenation of all input projections instead of one per projection. Concatenat
 the weights each time, so the result is cached on the owning module and rebuilt only when a source parameter
 changes: the cache key is every source's (data_ptr, _version, dtype, device), so optimiser steps (in-place,
 bumping _version), ``load_state_dict`` and ``.to()`` all invalidate it. Where autograd needs the parameters'
-gradients the concatenation is recomputed each call (differentiable) and nothing is cached.
+gradients the concatenation is recomputed each call (differentiable) and nothing is cached; so it is for
+inference tensors (made under ``torch.inference_mode``, e.g. a policy copy in habitat-baselines' VER inference
+worker, whose weights are overwritten in place): they keep no version counter a cache could check.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from torch import Tensor, nn
 
 def cached(owner: nn.Module, name: str, sources: Sequence[Tensor], make: Callable[[], object]):
     """``make()`` (built from ``sources``), cached on ``owner`` under ``name`` until a source changes."""
-    if torch.is_grad_enabled() and any(p.requires_grad for p in sources):
+    if (torch.is_grad_enabled() and any(p.requires_grad for p in sources)) or any(p.is_inference() for p in sources):
         return make()
     key = tuple((p.data_ptr(), p._version, p.dtype, p.device) for p in sources)
     hit = owner.__dict__.get(name)

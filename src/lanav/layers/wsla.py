@@ -35,6 +35,11 @@ from lanav.layers.short_conv import QKVInput
 from lanav.ops import gated_delta_step
 
 WEIGHTINGS = ("learned", "uniform")
+# The training form recomputes the expanded q, k in the backward (activation checkpointing) only from this
+# many elements of one of them ([B, T, H, E, dk]: 4 M floats = 16 MB, e.g. 16 rows x T = 500 at the paper's
+# d = 512, E = 4); below it the recompute costs more time than the memory is worth (the cpu preset's
+# minibatch, 8 x 32 x 4 x 4 x 16 = 65 k floats: forward + backward 10 % faster without it).
+CHECKPOINT_MIN_ELEMENTS = 1 << 22
 NORMS = ("head", "model")
 
 
@@ -51,7 +56,7 @@ class WSLAMixer(ChunkedDeltaMixer):
 
     def __init__(self, d_model: int, num_heads: int = 4, *, layer_idx: int = 0, expand: int = 4,
                  weighting: str = "learned", norm: str = "head", use_short_conv: bool = False, conv_size: int = 4,
-                 chunk_size: int = 64, norm_eps: float = 1e-5):
+                 chunk_size: int | None = None, norm_eps: float = 1e-5):
         super().__init__()
         dk = check_heads(d_model, num_heads)
         if not isinstance(expand, int) or expand < 1:
@@ -98,9 +103,9 @@ class WSLAMixer(ChunkedDeltaMixer):
         """-> q, k [..., H*E, dk] (expanded, L2-normalised), v [..., H*E, dv] (shared), g, beta [..., H*E]."""
         H, E = self.num_heads, self.expand
         q, k, v = (split_heads(x, H) for x in qkv)
-        if torch.is_grad_enabled() and E > 1 and q.dim() == 4:
+        if torch.is_grad_enabled() and E > 1 and q.dim() == 4 and q.numel() * E >= CHECKPOINT_MIN_ELEMENTS:
             # training form: recompute the E-times wider q, k path in the backward instead of keeping its
-            # [B, T, H, E, dk] intermediates (the same ops, so the same numbers)
+            # [B, T, H, E, dk] intermediates (the same ops, so the same numbers); not worth it when small
             q, k = checkpoint(self._expand_qk, q, k, use_reentrant=False)
         else:
             q, k = self._expand_qk(q, k)

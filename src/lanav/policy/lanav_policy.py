@@ -94,8 +94,29 @@ class LANavPolicy(nn.Module):
         self.text = CachedTextEncoder(txt, prefetch=prefetch)
         self.image_dim, self.text_dim = int(img.out_dim), int(self.text.out_dim)
 
+        # an encoder whose last features are a grid of cells ([cells, k], e.g. the aligned tower with
+        # aligned_features "grid") may have them projected cell by cell: v = [head; ReLU(W_c h_c + b_c)
+        # for every cell c], one (W_c, b_c) shared by the cells, trained with the policy
+        # (model.aligned_cell_dim is an option of the aligned encoder: other encoders ignore it, as the
+        # aligned encoder ignores model.cnn; asking it to project the pooled features is an error)
+        cell_dim = int(getattr(config, "aligned_cell_dim", 0) or 0)
+        grid = getattr(img, "cell_grid", None)
+        if cell_dim < 0:
+            raise ValueError(f"model.aligned_cell_dim must be >= 0, got {cell_dim}")
+        if cell_dim and grid is None and getattr(config, "image_encoder", None) == "aligned":
+            raise ValueError(f"model.aligned_cell_dim={cell_dim} projects the cells of the aligned tower's hidden grid; "
+                             f"model.aligned_features={getattr(config, 'aligned_features', None)!r} gives none "
+                             "(use model.aligned_features=grid, or model.aligned_cell_dim=0)")
+        self.cell_grid: tuple[int, int] | None = tuple(grid) if (cell_dim and grid is not None) else None
+        if self.cell_grid is not None:
+            cells, k = self.cell_grid
+            self.cell_proj = nn.Linear(k, cell_dim)
+            fused_image = self.image_dim - cells * k + cells * cell_dim
+        else:
+            fused_image = self.image_dim
+
         self.prev_action_embed = nn.Embedding(NUM_ACTIONS + 1, config.prev_action_dim)
-        self.fuse = nn.Linear(self.image_dim + self.text_dim + config.prev_action_dim, config.d_model)
+        self.fuse = nn.Linear(fused_image + self.text_dim + config.prev_action_dim, config.d_model)
         self.backbone = backbone if backbone is not None else build_backbone(config)
         if getattr(self.backbone, "d_model", config.d_model) != config.d_model:
             raise ValueError(f"backbone d_model {self.backbone.d_model} != model.d_model {config.d_model}")
@@ -151,7 +172,22 @@ class LANavPolicy(nn.Module):
             raise ValueError(
                 f"obs batch sizes disagree: rgb {B}, goal {len(goal_list)}, prev_action {tuple(prev.shape)}"
             )
-        g = self.text(goal_list, device=self.device).to(self.dtype)
+        return self.encode_with_goal(rgb, self.text(goal_list, device=self.device), prev)
+
+    def encode_with_goal(self, rgb: Tensor, goal: Tensor, prev_action: Tensor) -> PolicyInputs:
+        """``encode_obs`` with the goal text already embedded: rgb uint8 [B, H, W, 3], goal float [B, Dg]
+        (``f_text(G)``, e.g. from a ``{category: vector}`` cache written with this policy's text
+        encoder), prev_action int [B] (-1 at an episode start) -> ``PolicyInputs`` [B]."""
+        rgb, prev = rgb.to(self.device), prev_action.to(self.device, torch.long)
+        if rgb.dim() != 4 or rgb.shape[-1] != 3:
+            raise ValueError(f"rgb must have shape [B, H, W, 3], got {tuple(rgb.shape)}")
+        B = rgb.shape[0]
+        if tuple(prev.shape) != (B,):
+            raise ValueError(f"prev_action must have shape [B] = [{B}], got {list(prev.shape)}")
+        if tuple(goal.shape) != (B, self.text_dim):
+            raise ValueError(f"goal embeddings must have shape [B, {self.text_dim}] = {[B, self.text_dim]} "
+                             f"(this policy's text encoder), got {list(goal.shape)}")
+        g = goal.to(self.device, self.dtype)
         if self.image_trainable:
             image = rgb
         else:
@@ -174,6 +210,11 @@ class LANavPolicy(nn.Module):
             v = self._image(flat.image, flat.goal)
         else:
             v = self._image(flat.image)
+        if self.cell_grid is not None:
+            cells, k = self.cell_grid
+            head, grid = v[:, : v.shape[-1] - cells * k], v[:, v.shape[-1] - cells * k:]
+            proj = torch.relu(self.cell_proj(grid.reshape(-1, cells, k).to(self.cell_proj.weight.dtype)))
+            v = torch.cat([head.to(proj.dtype), proj.flatten(1)], dim=-1)
         e = self.prev_action_embed(pa + 1)  # -1 (episode start) -> 0, the start token
         dt = self.fuse.weight.dtype
         o = self.fuse(torch.cat([v.to(dt), flat.goal.to(dt), e.to(dt)], dim=-1))

@@ -40,8 +40,8 @@ they detect collisions from a forward move that left the agent in place.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
-from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Optional
 
@@ -51,6 +51,7 @@ import numpy as np
 from lanav.sim.agent import AgentState, step_agent
 from lanav.sim.episodes import goal_targets, quaternion_yaw
 from lanav.sim.geodesic import distance_field, line_of_sight, next_waypoint, sample_field
+from lanav.sim.goal_fields import GOAL_FIELDS
 from lanav.sim.types import (FLOOR, LOOK_DOWN, LOOK_UP, MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT, Episode, Home,
                              SimConfig)
 
@@ -75,25 +76,13 @@ def _wrap(a: float) -> float:
 
 
 # ----------------------------------------------------------------------------- goal fields
-_FIELD_CACHE: "OrderedDict[tuple, np.ndarray]" = OrderedDict()
-_FIELD_CACHE_SIZE = 256
-
-
 def goal_field(home: Home, episode: Episode):
-    """Distance field to the nearest view point of any goal of ``episode`` (cached per home and goal set)."""
+    """Distance field to the nearest view point of any goal of ``episode`` (from the process-wide
+    :data:`lanav.sim.goal_fields.GOAL_FIELDS`, which the vector env's resets fill with the same fields)."""
     targets = goal_targets(episode.goals)
     if len(targets) == 0:
         raise ValueError(f"episode {episode.episode_id!r} has no goal view points")
-    key = (id(home), home.home_id, targets.tobytes())
-    f = _FIELD_CACHE.get(key)
-    if f is None:
-        f = distance_field(home, targets)
-        _FIELD_CACHE[key] = f
-        if len(_FIELD_CACHE) > _FIELD_CACHE_SIZE:
-            _FIELD_CACHE.popitem(last=False)
-    else:
-        _FIELD_CACHE.move_to_end(key)
-    return f
+    return GOAL_FIELDS.get(home, episode, targets)
 
 
 # ----------------------------------------------------------------------------- field follower
@@ -423,11 +412,88 @@ class SeekingOracle(OracleExpert):
         return super().act(state)
 
 
-EXPERTS = {"oracle": OracleExpert, "teacher": FrontierTeacher, "seeker": SeekingOracle}
+class CommittedOracle(SeekingOracle):
+    """The oracle with turns a student can predict from what it sees and did (DAgger labels it can learn).
+
+    The oracle turns towards its next waypoint by the shorter way; on a student's trajectory that
+    direction is a coin flip to the student whenever no goal is in view (measured on the cpu preset:
+    left 45 % / right 47 % of such labels, and the goal is out of view on ~90 % of a student's steps),
+    so it learns to turn at random and spins. This expert is the oracle except for the direction of a
+    turn (it turns when and only when the oracle does, outside collision escapes):
+
+    * a turn in progress keeps its direction: when the previous action executed in this episode (the
+      student's or the expert's: read from the heading change, so no extra input is needed) was a
+      turn, the label is that turn again;
+    * a new turn goes the oracle's way when a goal instance is in sight (``SeekingOracle.goal_in_sight``),
+      else left (a fixed search direction).
+
+    Turning costs no path length, so SPL is the oracle's up to the extra turns; a turn kept in one
+    direction reaches the oracle's heading within a full circle, so it always gets there.
+    """
+
+    def __init__(self, home: Home, episode: Episode, config: SimConfig = SimConfig(), expert: ExpertConfig = ExpertConfig()):
+        super().__init__(home, episode, config, expert)
+        self._prev: AgentState | None = None
+
+    def executed_turn(self, state: AgentState) -> int | None:
+        """TURN_LEFT / TURN_RIGHT if the step from the previous call's state to ``state`` was a turn in place."""
+        p = self._prev
+        if p is None or math.hypot(state.x - p.x, state.z - p.z) > 1e-9 or abs(state.tilt - p.tilt) > 1e-9:
+            return None
+        d = _wrap(state.heading - p.heading)
+        if abs(abs(d) - math.radians(self.config.turn_angle)) > 1e-6:
+            return None
+        return TURN_LEFT if d > 0 else TURN_RIGHT   # turn_left adds +turn_angle
+
+    def act(self, state: AgentState) -> int:
+        turning = self.executed_turn(state)
+        a = OracleExpert.act(self, state)
+        if a in (TURN_LEFT, TURN_RIGHT) and not self._stuck:
+            if turning is not None:
+                a = turning
+            elif not self.goal_in_sight(state):
+                a = TURN_LEFT
+            self._last_action = a
+        self._prev = state
+        return a
+
+
+class ApproachingOracle(OracleExpert):
+    """The oracle aiming at the view points closest to each goal object instead of all of them.
+
+    The oracle stops as soon as it is within ``stop_distance`` of the nearest view point, i.e. at the
+    outer edge of the success region (view points lie up to ``EpisodeRules.view_radius`` = 1 m from
+    the object), so a student that stops a little early fails: on the cpu preset a quarter of its
+    episodes end that way (came within 1 m of a view point, stopped outside 0.25 m). This expert walks on
+    to the view points at most ``APPROACH`` metres farther from the object's centre than its closest
+    view point (per goal instance), then turns to face the object and stops there, leaving the student
+    a margin. The task is unchanged (success still counts every view point); the expert's path is up to
+    ``APPROACH`` metres longer, so its SPL is a little lower than the oracle's.
+    """
+
+    APPROACH = 0.5
+
+    def __init__(self, home: Home, episode: Episode, config: SimConfig = SimConfig(), expert: ExpertConfig = ExpertConfig()):
+        close = dataclasses.replace(episode, goals=[_closest_view_points(g, self.APPROACH) for g in episode.goals])
+        super().__init__(home, close, config, expert)
+
+
+def _closest_view_points(goal, slack: float):
+    """``goal`` with only its view points within ``slack`` metres of its closest one (to the object centre)."""
+    if not goal.view_points:
+        return goal
+    d = np.array([math.hypot(vp.position[0] - goal.position[0], vp.position[2] - goal.position[2])
+                  for vp in goal.view_points])
+    keep = [vp for vp, di in zip(goal.view_points, d) if di <= d.min() + slack]
+    return dataclasses.replace(goal, view_points=keep)
+
+
+EXPERTS = {"oracle": OracleExpert, "teacher": FrontierTeacher, "seeker": SeekingOracle, "committed": CommittedOracle,
+           "approach": ApproachingOracle}
 
 
 def make_expert(kind: str, home: Home, episode: Episode, config: SimConfig = SimConfig()):
-    """``"oracle"``, ``"teacher"`` or ``"seeker"`` expert for one episode."""
+    """``"oracle"``, ``"teacher"``, ``"seeker"``, ``"committed"`` or ``"approach"`` expert for one episode."""
     if kind not in EXPERTS:
         raise ValueError(f"unknown expert {kind!r}; expected one of {tuple(EXPERTS)}")
     return EXPERTS[kind](home, episode, config)

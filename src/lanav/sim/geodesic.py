@@ -425,7 +425,10 @@ def _home_arrays(home: Home) -> tuple[np.ndarray, ...]:
     an attribute is noticed); otherwise converted copies are made on every call. Either way
     in-place edits of a home's arrays are seen."""
     cache = home.__dict__.get("_geodesic_arrays")
-    if cache is not None and all(x is getattr(home, name) for x, (name, _) in zip(cache, _HOME_ARRAYS)):
+    # (called a few times per env step and expert query: spelled out, a generator over the names cost
+    # more than the lookup it guards)
+    if cache is not None and cache[0] is home.navigable and cache[1] is home.cells and \
+            cache[2] is home.object_index and cache[3] is home.heights and cache[4] is home.bottoms:
         return cache
     arrays = tuple(_c(getattr(home, name), dt) for name, dt in _HOME_ARRAYS)
     if all(x is getattr(home, name) for x, (name, _) in zip(arrays, _HOME_ARRAYS)):

@@ -40,7 +40,8 @@ every env idles. Seeds: env ``i`` of ``OVONVectorEnv(..., seed=s)`` behaves exac
 
 Speed: a step is one numba call for the physics, distance to goal, metrics and rewards of all N
 envs (:func:`_step_kernel`, bit-identical to the numpy reference functions of lanav.sim.metrics),
-the auto-resets (goal fields from a process-wide LRU cache bounded by bytes, :data:`GOAL_FIELDS`),
+the auto-resets (goal fields from the process-wide LRU cache bounded by bytes that the experts share,
+:data:`lanav.sim.goal_fields.GOAL_FIELDS`),
 and one batched render into new arrays.
 
 Experts: :meth:`expert_action` returns the ``"teacher"`` (OVON's frontier teacher) or ``"oracle"``
@@ -53,7 +54,6 @@ from __future__ import annotations
 
 import math
 import string
-from collections import OrderedDict
 from typing import Any
 
 import gymnasium as gym
@@ -65,6 +65,7 @@ from gymnasium.vector.utils import batch_space
 
 from lanav.sim import experts as experts_mod
 from lanav.sim import geodesic
+from lanav.sim.goal_fields import GOAL_FIELDS
 from lanav.sim.agent import _step_one, AgentState, check_actions, heading_from_quaternion, is_free
 from lanav.sim.metrics import RewardConfig, goal_targets, reward_one, soft_spl_one, spl_one
 from lanav.sim.render import Renderer
@@ -72,7 +73,7 @@ from lanav.sim.types import NUM_ACTIONS, STOP, Episode, Home, SimConfig
 
 GOAL_CHARSET = string.ascii_letters + string.digits + " -_'/&.,()+"
 GOAL_MAX_LENGTH = 128
-EXPERT_KINDS = ("teacher", "oracle", "seeker")
+EXPERT_KINDS = tuple(experts_mod.EXPERTS)   # the experts lanav.sim.experts defines, by name
 INFO_FLOAT_KEYS = ("success", "spl", "soft_spl", "distance_to_goal", "collisions", "num_steps", "path_length",
                    "geodesic_distance")
 INFO_STR_KEYS = ("episode_id", "scene_id", "object_category")
@@ -99,47 +100,6 @@ def reward_config_from(reward: Any) -> RewardConfig:
 def _idle_episode() -> Episode:
     return Episode(episode_id="", scene_id="", start_position=(0.0, 0.0, 0.0), start_rotation=(0.0, 0.0, 0.0, 1.0),
                    object_category="", goals=[], geodesic_distance=0.0, euclidean_distance=0.0)
-
-
-# ----------------------------------------------------------------------------- goal fields
-FIELD_CACHE_BYTES = 256 << 20    # the goal fields kept for resets (a home's field: nz*nx float32, ~40-100 kB)
-
-
-class _GoalFieldCache:
-    """Goal distance fields by (home, goal view points), least recently used first out once their
-    bytes exceed ``max_bytes``. A field is a deterministic function of its home and targets, so an
-    episode reset whose (home, goal category) was seen before costs a lookup instead of a Dijkstra
-    (~2 ms); fields come from :func:`lanav.sim.experts.goal_field`, so the experts share them while
-    they are in its (smaller, count-bounded) cache too. Entries keep their home alive, so the
-    ``id(home)`` in the key cannot be reused by another home."""
-
-    def __init__(self, max_bytes: int = FIELD_CACHE_BYTES):
-        self.max_bytes = int(max_bytes)
-        self.bytes = 0
-        self.computed = 0            # misses so far (fields fetched from the experts' cache or computed)
-        self._d: "OrderedDict[tuple, tuple]" = OrderedDict()
-
-    def __len__(self) -> int:
-        return len(self._d)
-
-    def get(self, home: Home, ep: Episode, targets: np.ndarray):
-        key = (id(home), home.home_id, targets.tobytes())
-        hit = self._d.get(key)
-        if hit is not None:
-            self._d.move_to_end(key)
-            return hit[1]
-        field = experts_mod.goal_field(home, ep)
-        self.computed += 1
-        size = int(field.nbytes) + int(field.targets.nbytes)
-        self._d[key] = (home, field, size)
-        self.bytes += size
-        while self.bytes > self.max_bytes and len(self._d) > 1:
-            _, (_, _, sz) = self._d.popitem(last=False)
-            self.bytes -= sz
-        return field
-
-
-GOAL_FIELDS = _GoalFieldCache()
 
 
 class _FieldSlots:

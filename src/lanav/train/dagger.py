@@ -45,7 +45,8 @@ def dagger_update(policy, optimizer: torch.optim.Optimizer, buffer, cfg: DaggerC
                   autocast: bool = False, reduce_grads: Callable[[], None] | None = None,
                   generator: torch.Generator | None = None, timings: dict[str, float] | None = None,
                   entropy_coef: float = 0.0, inflection_coef: float = 1.0) -> dict[str, float]:
-    """``cfg.epochs`` passes over ``buffer`` in ``cfg.num_mini_batch`` minibatches of env rows."""
+    """``cfg.epochs`` passes over ``buffer`` in ``cfg.num_mini_batch`` minibatches of env rows per rollout it
+    holds (a ``RolloutBuffer``, or ``lanav.train.replay.ReplayRows`` of the current and past rollouts)."""
     def loss_fn(b: dict, idx: Tensor):
         with torch.autocast(policy.device.type, dtype=torch.bfloat16, enabled=autocast):
             ev = policy.evaluate_actions(b["inputs"], b["expert"], b["state0"], b["episode_start"])
@@ -59,5 +60,7 @@ def dagger_update(policy, optimizer: torch.optim.Optimizer, buffer, cfg: DaggerC
         parts["expert_agreement"] = agree
         return loss, parts
 
-    return minibatch_updates(buffer, loss_fn, optimizer, cfg.epochs, min(cfg.num_mini_batch, buffer.num_envs),
+    # ``cfg.num_mini_batch`` per rollout: a buffer holding several (lanav.train.replay) keeps the minibatch size
+    n_mb = cfg.num_mini_batch * int(getattr(buffer, "rollouts", 1))
+    return minibatch_updates(buffer, loss_fn, optimizer, cfg.epochs, min(n_mb, buffer.num_envs),
                              max_grad_norm, reduce_grads, generator, timings)

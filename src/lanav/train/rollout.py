@@ -37,6 +37,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections import defaultdict
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -45,6 +46,7 @@ import torch
 from torch import Tensor
 
 from lanav.backbones.state import State
+from lanav.sim.types import NUM_ACTIONS
 
 EPISODE_METRICS = ("success", "spl", "soft_spl", "distance_to_goal", "num_steps")
 
@@ -142,6 +144,21 @@ class EpisodeStats:
         return out
 
 
+def perturbed_actions(actions: Tensor, p: float, rng: np.random.Generator) -> Tensor:
+    """Each row, with probability ``p``, replaced by a uniformly random action other than STOP (0).
+
+    DART-style noise injection (Laskey et al. 2017): the executed trajectory leaves the one the
+    policy would follow, so the expert labels recovery from states a student reaches by its own
+    occasional mistakes (a tilted camera, a wrong turn, a bump) more often than those mistakes alone
+    would show them. STOP is never injected: it would only end episodes. The labels are unchanged
+    (the expert's action in the state reached); only which action is executed changes.
+    """
+    n = actions.shape[0]
+    coin = torch.as_tensor(rng.random(n) < p)
+    noise = torch.as_tensor(rng.integers(1, NUM_ACTIONS, size=n), dtype=actions.dtype)
+    return torch.where(coin, noise, actions)
+
+
 @dataclass
 class Collector:
     """Steps the envs for one rollout; keeps what crosses rollout boundaries (obs, state, returns).
@@ -153,6 +170,13 @@ class Collector:
         need_expert: query ``env.expert_action`` every step (DAgger) or not (PPO).
         beta: probability of executing the expert's action instead of the student's sample.
         rng: numpy Generator for the beta coin flips (saved with checkpoints).
+        expert_thread: query the expert on a worker thread while the policy encodes and acts on the
+            same observation (DAgger). Exact: the expert reads only the envs' current states, which
+            nothing changes until ``env.step`` after both are done, and the policy never touches the
+            env; the expert's Python runs while torch's kernels have released the GIL (the cpu
+            preset's oracle: ~1.5 ms of CPU a step for 32 envs, beside ~5.5 ms of encoding + acting;
+            measured on the 2-core machine under load ~8: a 32-step collect 758 -> 727 ms wall; more
+            is hidden when a second core is free). False: query it in turn, as before.
     """
 
     policy: Any
@@ -163,7 +187,21 @@ class Collector:
     obs: dict[str, Any] | None = None
     state: State | None = None
     ep_return: np.ndarray | None = None
+    expert_thread: bool = True
     timings: dict[str, float] = field(default_factory=lambda: defaultdict(float))
+    _pool: ThreadPoolExecutor | None = field(default=None, repr=False)
+
+    def _expert_future(self):
+        """The expert's actions for the envs' current states, being computed on the worker thread."""
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="lanav-expert")
+        return self._pool.submit(self.env.expert_action, self.expert_kind)
+
+    def close(self) -> None:
+        """Stop the expert's worker thread (a later ``collect`` starts a new one)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
 
     def reset(self, seed: int | None = None) -> None:
         """Fresh episodes in every env and a fresh backbone state."""
@@ -174,9 +212,12 @@ class Collector:
         self.ep_return = np.zeros(self.env.num_envs)
 
     def collect(self, buffer: RolloutBuffer, stats: EpisodeStats, need_expert: bool, beta: float = 0.0,
-                rng: np.random.Generator | None = None) -> None:
+                rng: np.random.Generator | None = None, perturb: float = 0.0) -> None:
         """Fill ``buffer`` with ``buffer.length`` steps of every env; the state carries on (or, with
-        ``carry_state`` False, starts fresh at this rollout)."""
+        ``carry_state`` False, starts fresh at this rollout). ``perturb`` (DAgger): probability per step
+        of executing a uniformly random action other than STOP instead (``perturbed_actions``)."""
+        if perturb > 0.0 and rng is None:
+            raise ValueError(f"collect(perturb={perturb}) needs rng, the generator of the perturbation's draws")
         if self.obs is None:
             self.reset()
         if not self.carry_state:
@@ -186,21 +227,31 @@ class Collector:
         tm = self.timings
         for t in range(buffer.length):
             t0 = time.perf_counter()
-            inputs = self.policy.encode_obs(self.obs)          # frozen encoders run here
-            start = torch.as_tensor(np.asarray(self.obs["prev_action"]) < 0, device=self.policy.device)
-            t1 = time.perf_counter()
-            with torch.no_grad(), torch.autocast(self.policy.device.type, dtype=torch.bfloat16, enabled=self.autocast):
-                out = self.policy.act(inputs, state, start)
+            pending = self._expert_future() if need_expert and self.expert_thread else None
+            try:
+                inputs = self.policy.encode_obs(self.obs)          # frozen encoders run here
+                start = torch.as_tensor(np.asarray(self.obs["prev_action"]) < 0, device=self.policy.device)
+                t1 = time.perf_counter()
+                with torch.no_grad(), torch.autocast(self.policy.device.type, dtype=torch.bfloat16,
+                                                     enabled=self.autocast):
+                    out = self.policy.act(inputs, state, start)
+            except BaseException:
+                if pending is not None:   # let the expert finish before anyone touches the envs again
+                    pending.exception()
+                raise
             state = out.state
             action = out.action.cpu()
             t2 = time.perf_counter()
             executed = action
             if need_expert:
-                expert = torch.as_tensor(self.env.expert_action(self.expert_kind), dtype=torch.long)
+                labels = pending.result() if pending is not None else self.env.expert_action(self.expert_kind)
+                expert = torch.as_tensor(labels, dtype=torch.long)
                 buffer.expert[:, t] = expert
                 if beta > 0.0:
                     coin = torch.as_tensor(rng.random(buffer.num_envs) < beta)
                     executed = torch.where(coin, expert, action)
+                if perturb > 0.0:
+                    executed = perturbed_actions(executed, perturb, rng)
             t3 = time.perf_counter()
             buffer.store_inputs(t, out.inputs)
             buffer.episode_start[:, t] = start.cpu()

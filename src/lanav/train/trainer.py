@@ -39,8 +39,10 @@ from lanav.train.dagger import dagger_update
 from lanav.train.distributed import DistContext, init_distributed
 from lanav.train.logging import TrainLogger
 from lanav.train.ppo import ppo_update
+from lanav.train.replay import RolloutReplay
 from lanav.train.rollout import EPISODE_METRICS, Collector, EpisodeStats, RolloutBuffer
 from lanav.train.schedules import dagger_beta, ppo_lrs, schedule_position
+from lanav.train.update import FOREACH
 
 STAGES = ("dagger", "ppo")
 
@@ -155,6 +157,7 @@ class Trainer:
         self.collector = Collector(self.policy, self.env, expert_kind=cfg.dagger.expert, autocast=cfg.bf16,
                                    carry_state=cfg.rollout.carry_state)
         self.buffer = RolloutBuffer(self.N, self.T)
+        self.replay = RolloutReplay(cfg.dagger.replay)   # DAgger's past rollouts (cleared at segment starts)
         self.stats = EpisodeStats()
         self.counters = Counters(next_eval=cfg.eval.interval_steps)
         total = sum(self.stage_updates(s) for s in cfg.stages) * self.steps_per_update
@@ -179,13 +182,13 @@ class Trainer:
             for p in self.params:
                 p.requires_grad_(True)
             lr = self.cfg.dagger.lr if self.cfg.dagger.lr is not None else o.lr
-            return torch.optim.Adam(self.params, lr=lr, eps=o.eps, weight_decay=o.weight_decay)
+            return torch.optim.Adam(self.params, lr=lr, eps=o.eps, weight_decay=o.weight_decay, foreach=FOREACH)
         actor, critic, frozen = self.ppo_groups()
         for p in frozen:
             p.requires_grad_(False)
             p.grad = None
         groups = [{"params": actor, "name": "actor"}, {"params": critic, "name": "critic"}]
-        return torch.optim.Adam(groups, lr=self.cfg.ppo.lr, eps=o.eps, weight_decay=o.weight_decay)
+        return torch.optim.Adam(groups, lr=self.cfg.ppo.lr, eps=o.eps, weight_decay=o.weight_decay, foreach=FOREACH)
 
     def ppo_groups(self) -> tuple[list, list, list]:
         """(actor, critic, frozen) trainable parameters of the PPO stage: the critic head; the modules
@@ -287,6 +290,7 @@ class Trainer:
         self.beta_rng = np.random.default_rng(s)
         self.perm_gen = torch.Generator().manual_seed(s)
         self.collector.reset(seed=s)
+        self.replay.clear()        # a resumed run starts here with an empty replay too: resume stays exact
         self.stats = EpisodeStats()
 
     def _one_update(self, stage: str, opt, update: int, n_updates: int) -> dict[str, float]:
@@ -300,11 +304,13 @@ class Trainer:
         self.policy.train()
         if stage == "dagger":
             beta = dagger_beta(update, cfg.dagger.beta, cfg.dagger.beta_decay)
-            self.collector.collect(self.buffer, self.stats, need_expert=True, beta=beta, rng=self.beta_rng)
+            self.collector.collect(self.buffer, self.stats, need_expert=True, beta=beta, rng=self.beta_rng,
+                                   perturb=cfg.dagger.perturb)
             t1 = time.perf_counter()
-            out = dagger_update(self.policy, opt, self.buffer, cfg.dagger, cfg.optim.max_grad_norm, **common,
-                                entropy_coef=cfg.dagger.entropy_coef,
+            out = dagger_update(self.policy, opt, self.replay.view(self.buffer), cfg.dagger, cfg.optim.max_grad_norm,
+                                **common, entropy_coef=cfg.dagger.entropy_coef,
                                 inflection_coef=cfg.dagger.inflection_weight)
+            self.replay.push(self.buffer)
             out["beta"] = beta
         else:
             self.collector.collect(self.buffer, self.stats, need_expert=False)
@@ -441,6 +447,7 @@ class Trainer:
 
     def close(self) -> None:
         self.log.close()
+        self.collector.close()
         close = getattr(self.env, "close", None)
         if close is not None:
             close()

@@ -39,7 +39,7 @@ from lanav.ops.tri_inverse import unit_lower_inverse
 def chunk_gated_delta_rule(q: Tensor, k: Tensor, v: Tensor, g: Tensor | None, beta: Tensor, scale: float | None = None,
                            initial_state: Tensor | None = None, output_final_state: bool = False,
                            cu_seqlens: Tensor | None = None, episode_start: Tensor | None = None,
-                           chunk_size: int = 64, memory_lean: bool = True) -> tuple[Tensor, Tensor | None]:
+                           chunk_size: int | None = 64, memory_lean: bool = True) -> tuple[Tensor, Tensor | None]:
     """Chunked gated delta rule.
 
     Args:
@@ -48,7 +48,8 @@ def chunk_gated_delta_rule(q: Tensor, k: Tensor, v: Tensor, g: Tensor | None, be
         initial_state: [B, H, K, V] (or [N, H, K, V] with cu_seqlens);
         cu_seqlens: long [N + 1] offsets of N sequences packed in a batch of 1 (fla's varlen convention);
         episode_start: bool [B, T], True = the state is zero before that token;
-        chunk_size: 16, 32, 64 (any positive int works on the PyTorch path);
+        chunk_size: 16, 32, 64 (any positive int works on the PyTorch path); None: fla's 64 on its path, and
+            :func:`auto_chunk_size` (by head size) on the PyTorch path;
         memory_lean: (PyTorch path, with autograd) keep only the inputs, one state per chunk, V' and a few C x C
             matrices per chunk for the backward and recompute the rest there (same gradients); False lets autograd
             keep every intermediate.
@@ -57,14 +58,16 @@ def chunk_gated_delta_rule(q: Tensor, k: Tensor, v: Tensor, g: Tensor | None, be
         ``output_final_state`` else None.
     """
     B, T, H, K, V, cu, episode_start = validate(q, k, v, g, beta, initial_state, episode_start, cu_seqlens)
-    if not isinstance(chunk_size, int) or chunk_size < 1:
-        raise ValueError(f"chunk_size must be a positive int, got {chunk_size!r}")
+    if chunk_size is not None and (not isinstance(chunk_size, int) or isinstance(chunk_size, bool) or chunk_size < 1):
+        raise ValueError(f"chunk_size must be a positive int or None, got {chunk_size!r}")
     if backend.use_fla(q, k, v):
         from lanav.ops.fla_glue import fla_chunk
         backend.record("chunk_gated_delta_rule", backend.FLA)
         return fla_chunk(q, k, v, g, beta, scale, initial_state, output_final_state, cu_seqlens, episode_start,
-                         chunk_size)
+                         64 if chunk_size is None else chunk_size)
     backend.record("chunk_gated_delta_rule", backend.TORCH)
+    if chunk_size is None:
+        chunk_size = auto_chunk_size(K)
     if cu is not None:
         o, s = via_unpacked(_chunk_torch, q, k, v, g, beta, cu,
                              dict(scale=scale, initial_state=initial_state, episode_start=None, chunk_size=chunk_size,
@@ -73,6 +76,19 @@ def chunk_gated_delta_rule(q: Tensor, k: Tensor, v: Tensor, g: Tensor | None, be
         o, s = _chunk_torch(q, k, v, g, beta, scale=scale, initial_state=initial_state, episode_start=episode_start,
                             chunk_size=chunk_size, memory_lean=memory_lean)
     return o, (s if output_final_state else None)
+
+
+def auto_chunk_size(head_dim: int) -> int:
+    """The PyTorch path's chunk C for key size K when the caller names none: 64 for K >= 128, else 16.
+
+    A chunk costs C x C work per head (the decay mask, K K^T, the UT inverse, Q K^T and their
+    gradients: many elementwise passes) against K x V per head for the state; with small heads the
+    C x C part dominates and smaller chunks win. Measured forward + backward on one CPU thread, with
+    episode starts, on a shared 2-core machine (ms, B x H = 128 heads unless said): K = 16, T = 32: C = 8 /
+    16 / 32 -> 6.5 / 8.1 / 8.3 (min of 15; another run 7.5 / 7.2 / 8.7, so 8 and 16 are within its noise);
+    K = 32, T = 32: C = 16 / 32 / 64 -> 8.1 / 12.1 / 12.8; K = 64, T = 100 (B x H = 64): 51 / 52 / 61;
+    K = 128, T = 100 (32 heads): 69 / 62 / 51 (so 64 for the paper's heads, as before)."""
+    return 64 if head_dim >= 128 else 16
 
 
 def _chunk_torch(q, k, v, g, beta, scale, initial_state, episode_start, chunk_size, memory_lean=True):
