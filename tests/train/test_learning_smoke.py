@@ -5,8 +5,9 @@ other seeds), before and after ``Trainer.run`` with the DAgger stage only (the c
 the expert drives first, beta decaying): the negative log-likelihood of the expert's actions with
 the expert driving (all steps, and the steps where its action changes, where copying the previous
 action does not help), and the success rate with the student driving. A uniform policy scores
-log 6 = 1.79 nats. Measured (two seeds, 1536 env steps, about 10-20 s each on the shared 2-core
-machine): NLL 0.05 / 0.27 nats and SR 1.0 / 1.0. Planted bugs, same seeds: labels shuffled in time
+log 6 = 1.79 nats. Measured (3072 env steps, about 4 s each): seeds 0-5 on a Xeon with AMX
+(2026-12-17) NLL 0.007-0.037 nats, SR 0.94-1.0. At 1536 steps seed 1 gave NLL 0.27 and SR 1.0 on
+one machine but SR 0.53 on that Xeon, too close to the margin, hence the longer run. Planted bugs (seeds 0 / 1, 1536 steps): labels shuffled in time
 within each row -> NLL 1.00 / 0.97, SR 0 / 0; the DAgger loss's sign flipped -> NLL 20.3 / 20.5, SR 0;
 no update (lr 0) -> NLL 1.79. The margins (NLL < 0.6, < 0.7 at changes, SR >= 0.75) sit between.
 Executing-vs-labelling mix-ups (the executed actions as labels) are invisible here while the
@@ -75,7 +76,7 @@ def heldout_success(policy) -> float:
 def test_short_dagger_run_improves_heldout_nll_and_success(tmp_path, seed):
     cfg = load_config("tiny", [
         f"seed={seed}", "stages=[dagger]", "model.backbone=gru", "model.context_length=8", "rollout.num_envs=8",
-        "dagger.total_steps=1536", "dagger.num_mini_batch=2", "optim.lr=3e-3", "eval.interval_steps=0",
+        "dagger.total_steps=3072", "dagger.num_mini_batch=2", "optim.lr=3e-3", "eval.interval_steps=0",
         "checkpoint.interval_steps=0", "logging.tensorboard=false", "logging.progress=false", "num_threads=1"])
     t = Trainer(cfg, out_dir=tmp_path, make_env=make_env, make_policy=make_policy, evaluate=lambda kind, policy: {})
     before, _ = heldout_expert_nll(t.policy)
