@@ -81,6 +81,17 @@ def test_pointers_and_pruning(tmp_path):
     assert json.loads((tmp_path / "latest.json").read_text())["counters"]["env_steps"] == 40
 
 
+def test_a_run_directory_resolves_to_its_latest_checkpoint_and_others_are_named(tmp_path):
+    run = tmp_path / "run"
+    last = save_checkpoint(run / "checkpoints", model=policy_for(), counters={"env_steps": 7})
+    assert resolve_checkpoint(run) == last                     # what `lanav train --out run` wrote
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match=r"'.*empty'.*no model\.safetensors.*no latest\.json.*no checkpoints/latest\.json"):
+        resolve_checkpoint(tmp_path / "empty")
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        resolve_checkpoint(tmp_path / "missing")
+
+
 def test_another_backbone_is_rejected_naming_file_and_backbone(tmp_path):
     save_checkpoint(tmp_path, model=policy_for("gru"), counters={"env_steps": 1})
     with pytest.raises(CheckpointError, match=r"model\.safetensors.*backbone 'gru'.*'wsla'"):

@@ -309,7 +309,8 @@ class LoadedCheckpoint:
 
 
 def resolve_checkpoint(path: str | os.PathLike, pointer: str = "latest") -> Path:
-    """A checkpoint directory, a root with ``<pointer>.json``, or a pointer file -> the checkpoint directory."""
+    """A checkpoint directory, a root with ``<pointer>.json``, a run directory (its ``checkpoints/`` root, as
+    ``lanav train --out`` writes it) or a pointer file -> the checkpoint directory."""
     p = Path(path)
     if p.is_file() and p.suffix == ".json":
         ptr = p
@@ -317,8 +318,11 @@ def resolve_checkpoint(path: str | os.PathLike, pointer: str = "latest") -> Path
         return p
     elif p.is_dir() and (p / f"{pointer}.json").is_file():
         ptr = p / f"{pointer}.json"
+    elif p.is_dir() and (p / "checkpoints" / f"{pointer}.json").is_file():
+        ptr = p / "checkpoints" / f"{pointer}.json"
     elif p.is_dir():
-        raise FileNotFoundError(f"{str(p)!r} is neither a checkpoint directory (no {WEIGHTS_FILE}) nor a checkpoint root (no {pointer}.json)")
+        raise FileNotFoundError(f"{str(p)!r} is neither a checkpoint directory (no {WEIGHTS_FILE}), a checkpoint root "
+                                f"(no {pointer}.json) nor a run directory (no checkpoints/{pointer}.json)")
     else:
         raise FileNotFoundError(f"checkpoint {str(p)!r} does not exist")
     try:
