@@ -58,9 +58,12 @@ dagger:
   num_mini_batch: 4
   inflection_weight: 3.5       # Habitat-Web / PIRLNav (3.48): measured 13.0 % vs 4.5 % SR at 100k steps (pilots, 200 episodes)
 ppo:
-  total_steps: 0               # DAgger only by default on CPU; set e.g. ppo.total_steps=50000 to fine-tune
+  # fine-tuning from the DAgger stage, as the paper and OVON: on the evaluated setting (no sliding) with
+  # OVON's fine-tune reward (success 5, slack -1e-3). Pilots from one DAgger checkpoint (seed 0, val_seen
+  # SR 19.3 %, 300 episodes): +200k steps 31.7 %; +600k at lr 1e-4 37.3 %, at 3e-4 49.3 % (README "Main job results")
+  total_steps: 600000
   num_mini_batch: 2
-  lr: 1.0e-4                   # tuned for the small model (OVON: 1.5e-5); the critic starts at optim.lr
+  lr: 3.0e-4                   # tuned for the small model (OVON: 1.5e-5); the critic starts at optim.lr
   # OVON's schedule shape (critic decays from optim.lr to lr, actor frozen then warmed up to lr, constant
   # after), compressed to 5 updates of this preset's batch (32 envs x l = 32 = 1,024 env steps)
   critic_warmup_start: 0

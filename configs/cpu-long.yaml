@@ -1,0 +1,20 @@
+# OVON-length episodes on a CPU (issue 11 part 5): the cpu preset's policy, encoders and camera on the
+# embedded benchmark's full 1-30 m episodes (OVON's range), DAgger with OVON's exploring teacher (it
+# explores a privileged top-down map until the goal is revealed, then heads for it: labels a student can
+# follow from what it sees more often than the oracle's shortest path), then PPO fine-tuning with OVON's
+# fine-tune reward. Sized for ~60 minutes of training on one core of a 2-core machine. Results, learning
+# curves and where it fails: README "Long episodes (cpu-long)".
+extends: cpu
+model:
+  context_length: 64           # longer episodes: a longer training window (rollout length follows it)
+data:
+  max_start_distance: null     # OVON: episodes start 1-30 m (geodesic) from the goal's nearest view point
+dagger:
+  total_steps: 1200000
+  expert: teacher
+  beta_decay: 0.99             # 2,048 env steps per update: beta ~0.01 after ~460 updates (~940k steps)
+ppo:
+  total_steps: 2000000
+eval:
+  episodes: 300
+out_dir: runs/cpu-long
