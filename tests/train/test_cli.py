@@ -67,14 +67,14 @@ def test_main_job_cpu_preset_beats_random(tmp_path):
     assert res["policy"]["sr"] > res["random"]["sr"] + 0.05, res
 
 
-@pytest.mark.parametrize("preset, ppo_steps", [("cpu", 5120), ("cpu-long", 6144)])
-def test_cpu_presets_run_both_stages_end_to_end_in_small(tmp_path, preset, ppo_steps):
+@pytest.mark.parametrize("preset", ["cpu", "cpu-long"])
+def test_cpu_presets_run_both_stages_end_to_end_in_small(tmp_path, preset):
     """Fast smoke version of the main job and of cpu-long: the preset's own recipe (encoders, expert,
     DAgger then PPO with its schedule) on a few homes and a few updates; the slow test above runs the real one.
-    PPO runs just past the schedule's actor warm-up (update 5 of 1,024 env steps), as validate_config requires."""
+    PPO runs past the schedule's actor warm-up (done at 5 x 1,024 env steps), as validate_config requires."""
     small = [f"data.sizes.{s}=[2,4]" for s in ("train", "val_seen", "val_seen_synonyms", "val_unseen")]
     r = _run(["--preset", preset, "--out", str(tmp_path), *small, "rollout.num_envs=4", "dagger.total_steps=512",
-              f"ppo.total_steps={ppo_steps}", "eval.episodes=4", "eval.num_envs=4", "logging.tensorboard=false",
+              "ppo.total_steps=6144", "eval.episodes=4", "eval.num_envs=4", "logging.tensorboard=false",
               "logging.progress=false", "checkpoint.interval_steps=0"], timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     res = json.loads((tmp_path / "final_eval.json").read_text())["results"]
