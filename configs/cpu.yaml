@@ -3,7 +3,8 @@
 # and frozen MiniLM text), a low-resolution camera, a short context, and a short-episode version of
 # the embedded benchmark (same generator, homes style, vocabulary and splits; episodes start 1-3 m
 # from a goal view point, so the goal is usually in sight after a few turns). DAgger with the
-# oracle: on these episodes its labels are the most learnable (measured, README "Main job results").
+# oracle (on these episodes its labels are the most learnable), then PPO fine-tuning, as the paper:
+# 42.2 +- 5.1 % SR over 3 seeds vs 19.6 +- 12.0 % for DAgger alone (README "Main job results").
 # Image features are computed once per step at acting time and stored in the rollout; updates never
 # run an encoder. The trainable goal-conditioned CNN stays available: model.image_encoder=cnn
 # model.cnn.goal_film=true. The paper's analyses (lanav study) use OVON's full 1-30 m episodes instead.
