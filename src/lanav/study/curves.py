@@ -6,12 +6,13 @@ One row per stage present in the runs' logs (DAgger, PPO), against env steps (th
 PPO continues where DAgger ended):
 
 * DAgger (``train_dagger`` rows): the (inflection-weighted) NLL of the expert's labels, how often the
-  executed action equals the expert's, and the SR of the training episodes that ended in each update;
-* PPO (``train_ppo`` rows): the SR of the training episodes that ended, the policy's entropy and the
-  value loss.
+  executed action equals the expert's, and the SR and length (steps) of the training episodes that
+  ended in each update;
+* PPO (``train_ppo`` rows): the SR and length of the training episodes that ended, the policy's
+  entropy and the value loss (a policy that learns to stop at once shows as short episodes and SR 0).
 
-Training-episode SR is a running mean weighted by the episodes each update finished (an update that
-ended no episode carries no weight). It counts episodes as they end, so short (successful) episodes
+Training-episode SR and length are running means weighted by the episodes each update finished (an
+update that ended no episode carries no weight). It counts episodes as they end, so short (successful) episodes
 weigh in earlier than timeouts: it is a curve's shape, not an evaluation (``lanav eval`` is that).
 """
 
@@ -28,10 +29,11 @@ import numpy as np
 # (stage tag in log.jsonl, the stage's name, the panels: (log key, title))
 PANELS: tuple[tuple[str, str, tuple[tuple[str, str], ...]], ...] = (
     ("train_dagger", "DAgger", (("nll", "expert-label NLL (weighted)"), ("expert_agreement", "executed = expert"),
-                                ("sr", "training-episode SR"))),
-    ("train_ppo", "PPO", (("sr", "training-episode SR"), ("entropy", "policy entropy (nats)"),
-                          ("value_loss", "value loss"))),
+                                ("sr", "training-episode SR"), ("episode_num_steps", "training-episode length"))),
+    ("train_ppo", "PPO", (("sr", "training-episode SR"), ("episode_num_steps", "training-episode length"),
+                          ("entropy", "policy entropy (nats)"), ("value_loss", "value loss"))),
 )
+PER_EPISODE = ("sr", "episode_num_steps")   # means over the episodes an update ended: weighted by their count
 
 
 @dataclass
@@ -88,13 +90,14 @@ def plot(out: Path, runs: list[tuple[Path, str]], smooth: int = 15) -> list[str]
     stages = [(tag, name, panels) for tag, name, panels in PANELS if any(c is not None for _, c in curves[tag])]
     if not stages:
         raise ValueError(f"no train_dagger or train_ppo rows in the logs of {[str(p) for p, _ in runs]}")
-    fig, axes = plt.subplots(len(stages), 3, figsize=(13, 3.4 * len(stages)), squeeze=False)
+    cols = max(len(panels) for _, _, panels in stages)
+    fig, axes = plt.subplots(len(stages), cols, figsize=(4.4 * cols, 3.4 * len(stages)), squeeze=False)
     for row, (tag, name, panels) in zip(axes, stages):
         for ax, (key, title) in zip(row, panels):
             for label, c in curves[tag]:
                 if c is None:
                     continue
-                weights = c.episodes if key == "sr" else None
+                weights = c.episodes if key in PER_EPISODE else None
                 ax.plot(c.step / 1000, running_mean(c.values[key], smooth, weights), label=label)
             ax.set_title(f"{name}: {title}")
             ax.set_xlabel("env steps (k)")
