@@ -7,7 +7,8 @@
 # 42.2 +- 5.1 % SR over 3 seeds vs 19.6 +- 12.0 % for DAgger alone (README "Main job results").
 # Image features are computed once per step at acting time and stored in the rollout; updates never
 # run an encoder. The trainable goal-conditioned CNN stays available: model.image_encoder=cnn
-# model.cnn.goal_film=true. The paper's analyses (lanav study) use OVON's full 1-30 m episodes instead.
+# model.cnn.goal_film=true. lanav study trains on these episodes too (DAgger only unless its ppo_steps is
+# set); OVON's full 1-30 m episodes are configs/cpu-long.yaml's.
 model:
   backbone: wsla
   d_model: 64
