@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from lanav.study.curves import main, read_log, running_mean
+from lanav.study.curves import main, read_logs, running_mean
 
 
 def test_running_mean_is_the_weighted_mean_of_the_last_k_finite_values():
@@ -41,9 +41,9 @@ def write_log(run, stages=("train_dagger", "train_ppo")):
 def test_figure_has_a_row_per_stage_and_skips_other_tags(tmp_path, capsys):
     write_log(tmp_path / "a")
     write_log(tmp_path / "b", stages=("train_dagger",))
-    c = read_log(tmp_path / "a", "train_dagger")
+    c = read_logs(tmp_path / "a")["train_dagger"]
     assert c.step.tolist() == [1024.0 * i for i in range(1, 7)] and c.episodes.tolist() == [0, 1, 2, 0, 1, 2]
-    assert read_log(tmp_path / "b", "train_ppo") is None
+    assert read_logs(tmp_path / "b").get("train_ppo") is None
     out = tmp_path / "fig" / "curves.png"
     assert main([str(out), str(tmp_path / "a") + "=A", str(tmp_path / "b"), "--smooth", "3"]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -43,12 +43,14 @@ class Curve:
     episodes: np.ndarray                     # training episodes that ended in each update
 
 
-def read_log(run: Path, tag: str) -> Curve | None:
-    """The ``tag`` rows of ``run/log.jsonl`` (None when the stage did not run); a bad file is a ValueError naming it."""
+def read_logs(run: Path) -> dict[str, Curve]:
+    """The training stages' rows of ``run/log.jsonl``, by tag (a stage that did not run is absent), read
+    once; a bad file is a ValueError naming it and its line."""
     path = run / "log.jsonl"
     if not path.is_file():
         raise FileNotFoundError(f"{str(run)!r} is not a run directory: expected {str(path)!r} (written by lanav train)")
-    rows = []
+    tags = {tag for tag, _, _ in PANELS}
+    rows: dict[str, list[dict]] = {}
     for i, line in enumerate(path.read_text().splitlines(), 1):
         if not line.strip():
             continue
@@ -56,14 +58,13 @@ def read_log(run: Path, tag: str) -> Curve | None:
             row = json.loads(line)
         except json.JSONDecodeError as e:
             raise ValueError(f"{str(path)!r} line {i}: expected one JSON object per line, got {line[:60]!r} ({e.msg})") from None
-        if row.get("tag") == tag:
-            rows.append(row)
-    if not rows:
-        return None
+        if row.get("tag") in tags:
+            rows.setdefault(row["tag"], []).append(row)
     keys = {k for _, _, panels in PANELS for k, _ in panels}
-    return Curve(step=np.array([r["step"] for r in rows], float),
-                 values={k: np.array([r.get(k, np.nan) for r in rows], float) for k in keys},
-                 episodes=np.array([r.get("episode_episodes", 0.0) for r in rows], float))
+    return {tag: Curve(step=np.array([r["step"] for r in rs], float),
+                       values={k: np.array([r.get(k, np.nan) for r in rs], float) for k in keys},
+                       episodes=np.array([r.get("episode_episodes", 0.0) for r in rs], float))
+            for tag, rs in rows.items()}
 
 
 def running_mean(y: np.ndarray, k: int, weights: np.ndarray | None = None) -> np.ndarray:
@@ -86,7 +87,8 @@ def plot(out: Path, runs: list[tuple[Path, str]], smooth: int = 15) -> list[str]
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    curves = {tag: [(label, read_log(path, tag)) for path, label in runs] for tag, _, _ in PANELS}
+    logs = [(label, read_logs(path)) for path, label in runs]
+    curves = {tag: [(label, log.get(tag)) for label, log in logs] for tag, _, _ in PANELS}
     stages = [(tag, name, panels) for tag, name, panels in PANELS if any(c is not None for _, c in curves[tag])]
     if not stages:
         raise ValueError(f"no train_dagger or train_ppo rows in the logs of {[str(p) for p, _ in runs]}")
