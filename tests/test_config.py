@@ -194,3 +194,13 @@ def test_values_set_after_construction_are_checked_by_validation():
     c.model.wsla.expand = 0
     with pytest.raises(ConfigError, match=r"'model.wsla'.*wsla.expand expects a positive int, got 0"):
         validate_config(c)
+
+
+def test_the_dagger_expert_choices_are_the_experts_lanav_sim_defines():
+    # the config's Literal is written out for type checking; it must not drift from lanav.sim.experts.EXPERTS
+    import typing
+
+    from lanav.config import DaggerConfig
+    from lanav.sim.experts import EXPERTS
+
+    assert set(typing.get_args(typing.get_type_hints(DaggerConfig)["expert"])) == set(EXPERTS)

@@ -61,6 +61,6 @@ def dagger_update(policy, optimizer: torch.optim.Optimizer, buffer, cfg: DaggerC
         return loss, parts
 
     # ``cfg.num_mini_batch`` per rollout: a buffer holding several (lanav.train.replay) keeps the minibatch size
-    n_mb = cfg.num_mini_batch * int(getattr(buffer, "rollouts", 1))
+    n_mb = cfg.num_mini_batch * buffer.rollouts
     return minibatch_updates(buffer, loss_fn, optimizer, cfg.epochs, min(n_mb, buffer.num_envs),
                              max_grad_norm, reduce_grads, generator, timings)

@@ -39,7 +39,7 @@ import time
 from collections import defaultdict
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 import torch
@@ -64,6 +64,7 @@ class ActorCritic(Protocol):
 
 @dataclass
 class RolloutBuffer:
+    rollouts: ClassVar[int] = 1            # rollouts whose rows it holds (lanav.train.replay.ReplayRows: several)
     num_envs: int
     length: int
     dtype: torch.dtype = torch.float32     # of log_probs / values / rewards (float64 in exactness tests)
