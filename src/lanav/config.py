@@ -225,6 +225,9 @@ class DaggerConfig:
     # past rollouts whose rows each update also trains on (DAgger's aggregated dataset, bounded;
     # lanav.train.replay); 0: the current rollout only. epochs passes over replay + 1 rollouts.
     replay: int = 0
+    # a checkpoint (dir, run dir or latest.json) whose weights the stage starts from: a curriculum, e.g. the
+    # cpu preset's short-episode policy continued on long episodes; None -> the model's initialisation
+    init_from: Optional[str] = None
     # probability per step of executing a random non-STOP action instead (DART-style noise injection,
     # lanav.train.rollout.perturbed_actions): more recovery states for the expert to label; 0: off
     perturb: float = 0.0

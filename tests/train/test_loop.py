@@ -180,3 +180,25 @@ def test_two_process_ddppo_keeps_weights_identical(tmp_path):
     single.run()
     single.close()
     assert any(not torch.equal(single.policy.state_dict()[k], r0["weights"][k]) for k in r0["weights"])
+
+
+def test_dagger_init_from_starts_the_stage_from_a_checkpoint(tmp_path):
+    # a curriculum's second run: its DAgger stage starts from the first run's weights (lr 0: they stay)
+    first = trainer(tmp_path / "first", "stages=[dagger]")
+    first.run()
+    first.close()
+    ckpt_dir = tmp_path / "first" / "checkpoints"
+    saved = ckpt.load_checkpoint(ckpt_dir).weights
+    second = trainer(tmp_path / "second", "stages=[dagger]", "dagger.lr=0.0", "model.context_length=4",
+                     f"dagger.init_from={tmp_path / 'first'}", stop_after_updates=1)
+    assert not all(torch.equal(saved[k], v) for k, v in weights(second).items())   # a fresh init differs
+    second.run()
+    second.close()
+    got = weights(second)
+    for k, v in saved.items():
+        assert torch.equal(got[k], v), f"dagger.init_from did not load {k}"
+    # weights of another model are refused, naming the file
+    other = trainer(tmp_path / "other", "stages=[dagger]", "model.d_model=24", f"dagger.init_from={ckpt_dir}")
+    with pytest.raises(ckpt.CheckpointError):
+        other.run()
+    other.close()

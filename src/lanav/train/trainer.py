@@ -226,6 +226,10 @@ class Trainer:
                         q.grad = None
         return out
 
+    def stage_init_from(self, stage: str) -> str | None:
+        """The checkpoint ``stage`` starts from (``dagger.init_from`` / ``ppo.init_from``; None: go on as is)."""
+        return getattr(self.cfg, stage).init_from
+
     def set_sliding(self, stage: str) -> bool:
         """Sliding along walls in the training envs for ``stage`` (DAgger: sim.allow_sliding; PPO:
         ppo.allow_sliding unless null). Returns the setting."""
@@ -261,10 +265,11 @@ class Trainer:
             if opt_state is not None:
                 opt.load_state_dict(opt_state)
                 opt_state = None
-            elif stage == "ppo" and c.update == 0 and cfg.ppo.init_from:
-                ckpt.load_checkpoint(cfg.ppo.init_from, model=self.policy)
+            elif c.update == 0 and self.stage_init_from(stage):
+                src = self.stage_init_from(stage)
+                ckpt.load_checkpoint(src, model=self.policy)
                 self.ctx.broadcast_module(self.policy)
-                self.log.info(f"ppo: initialised from {cfg.ppo.init_from}")
+                self.log.info(f"{stage}: initialised from {src}")
             elif stage == "ppo" and c.update == 0 and "dagger" not in cfg.stages[:c.stage]:
                 self.log.info("ppo: no DAgger stage before it and no ppo.init_from: fine-tuning starts from a random policy")
             while c.update < n_updates:
