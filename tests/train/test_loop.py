@@ -202,3 +202,6 @@ def test_dagger_init_from_starts_the_stage_from_a_checkpoint(tmp_path):
     with pytest.raises(ckpt.CheckpointError):
         other.run()
     other.close()
+    # a missing one is refused before anything is built, naming the option
+    with pytest.raises(FileNotFoundError, match=r"dagger.init_from=.*train the run it names first"):
+        trainer(tmp_path / "none", "stages=[dagger]", f"dagger.init_from={tmp_path / 'missing'}")

@@ -136,6 +136,14 @@ class Trainer:
         for s in cfg.stages:
             if s not in STAGES:
                 raise ValueError(f"unknown stage {s!r} in cfg.stages; expected some of {STAGES}")
+        for s in cfg.stages:      # a stage's starting checkpoint must exist before any data is built
+            src = self.stage_init_from(s)
+            if src:
+                try:
+                    ckpt.resolve_checkpoint(src)
+                except FileNotFoundError as e:
+                    raise FileNotFoundError(f"{s}.init_from={src!r}: {e} (train the run it names first, e.g. "
+                                            f"`lanav train --preset cpu --out {src}`)") from e
         self.ctx = self.ctx or init_distributed()
         self.out = Path(self.out_dir or cfg.out_dir)
         self.ckpt_root = self.out / "checkpoints"
