@@ -10,6 +10,9 @@ model:
 data:
   max_start_distance: null     # OVON: episodes start 1-30 m (geodesic) from the goal's nearest view point
 dagger:
+  # a curriculum: start from the main job's short-episode policy (`lanav train --preset cpu`, which writes
+  # runs/cpu): it already recognises and approaches a goal in view, so this stage teaches the search
+  init_from: runs/cpu
   total_steps: 600000
   expert: teacher
   beta_decay: 0.99             # 2,048 env steps per update: beta ~0.05 at the end of the stage (293 updates)

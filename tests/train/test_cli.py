@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from lanav.config import ConfigError
+from lanav.config import ConfigError, load_config
 from lanav.train import cli
 
 
@@ -73,11 +73,24 @@ def test_cpu_presets_run_both_stages_end_to_end_in_small(tmp_path, preset):
     DAgger then PPO with its schedule) on a few homes and a few updates; the slow test above runs the real one.
     PPO runs past the schedule's actor warm-up (done at 5 x 1,024 env steps), as validate_config requires."""
     small = [f"data.sizes.{s}=[2,4]" for s in ("train", "val_seen", "val_seen_synonyms", "val_unseen")]
-    r = _run(["--preset", preset, "--out", str(tmp_path), *small, "rollout.num_envs=4", "dagger.total_steps=512",
-              "ppo.total_steps=6144", "eval.episodes=4", "eval.num_envs=4", "logging.tensorboard=false",
-              "logging.progress=false", "checkpoint.interval_steps=0"], timeout=600)
+    small += ["rollout.num_envs=4", "dagger.total_steps=512", "ppo.total_steps=6144", "eval.episodes=4", "eval.num_envs=4",
+              "logging.tensorboard=false", "logging.progress=false", "checkpoint.interval_steps=0"]
+    run = tmp_path
+    if preset == "cpu-long":
+        # the curriculum as the README runs it: the cpu preset's run first, then cpu-long starts from it
+        assert load_config("cpu-long").dagger.init_from == "runs/cpu" == load_config("cpu").out_dir
+        first = _run(["--preset", "cpu", "--out", str(tmp_path / "cpu"), *small, "--no-final-eval"], timeout=600)
+        assert first.returncode == 0, first.stderr[-3000:]
+        missing = _run(["--preset", preset, "--out", str(tmp_path / "x"), *small,
+                        f"dagger.init_from={tmp_path / 'nothing'}"], timeout=600)
+        assert missing.returncode != 0 and "dagger.init_from" in missing.stderr, missing.stderr[-3000:]
+        small.append(f"dagger.init_from={tmp_path / 'cpu'}")
+        run = tmp_path / "long"
+    r = _run(["--preset", preset, "--out", str(run), *small], timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
-    res = json.loads((tmp_path / "final_eval.json").read_text())["results"]
+    if preset == "cpu-long":
+        assert "dagger: initialised from" in r.stdout + r.stderr
+    res = json.loads((run / "final_eval.json").read_text())["results"]
     assert set(res) == {"policy", "random", "expert"} and res["policy"]["episodes"] == 4
-    tags = [json.loads(line).get("tag") for line in (tmp_path / "log.jsonl").read_text().splitlines()]
+    tags = [json.loads(line).get("tag") for line in (run / "log.jsonl").read_text().splitlines()]
     assert "train_dagger" in tags and "train_ppo" in tags
