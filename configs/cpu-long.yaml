@@ -1,9 +1,10 @@
 # OVON-length episodes on a CPU (issue 11 part 5): the cpu preset's policy, encoders and camera on the
-# embedded benchmark's full 1-30 m episodes (OVON's range), DAgger with OVON's exploring teacher (it
-# explores a privileged top-down map until the goal is revealed, then heads for it: labels a student can
-# follow from what it sees more often than the oracle's shortest path), then PPO fine-tuning with
-# the distance-shaped reward. Sized for ~30 minutes of training on one core of a 2-core machine. Results, learning
-# curves and where it fails: README "Long episodes (cpu-long)".
+# embedded benchmark's full 1-30 m episodes (OVON's range). A curriculum of two runs:
+#     lanav train --preset cpu          # short 1-3 m episodes, writes runs/cpu (~8 min)
+#     lanav train --preset cpu-long     # starts from runs/cpu (~35 min of training on one core)
+# then DAgger with OVON's exploring teacher (it explores a privileged top-down map until the goal is
+# revealed, then heads for it), then PPO fine-tuning with the distance-shaped reward. Results, what was
+# tried, learning curves and where it fails: README "Long episodes (cpu-long)".
 extends: cpu
 model:
   context_length: 64           # longer episodes: a longer training window (rollout length follows it)
@@ -17,7 +18,8 @@ dagger:
   expert: teacher
   beta_decay: 0.99             # 2,048 env steps per update: beta ~0.05 at the end of the stage (293 updates)
 ppo:
-  total_steps: 1200000
+  # 1.2M steps gave 11.3 % SR (seed 0), the same run continued to 3M 17.0 % (README "Long episodes")
+  total_steps: 3000000
   # a dense reward: + the decrease of the geodesic distance to the goal's nearest view point each step
   # (besides success +5 and slack -1e-3). With OVON's sparse fine-tune reward a first run (1.2M DAgger +
   # 2M PPO steps) collapsed: with successes too rare to give advantages, the entropy bonus drove the
