@@ -27,5 +27,7 @@ ppo:
   reward:
     kind: distance
 eval:
-  episodes: 300
+  # the whole val_seen split (10 homes x 100): its first 300 episodes (3 homes) are easier here (SR 13.8 vs
+  # 10.3 % over 3 seeds), so the final evaluation reads all 1,000
+  episodes: 1000
 out_dir: runs/cpu-long
