@@ -142,8 +142,8 @@ class Trainer:
                 try:
                     ckpt.resolve_checkpoint(src)
                 except FileNotFoundError as e:
-                    raise FileNotFoundError(f"{s}.init_from={src!r}: {e} (train the run it names first, e.g. "
-                                            f"`lanav train --preset cpu --out {src}`)") from e
+                    raise FileNotFoundError(f"{s}.init_from={src!r}: {e} (train the run it names first; the "
+                                            "cpu-long preset's is the main job's: `lanav train --preset cpu`)") from e
         self.ctx = self.ctx or init_distributed()
         self.out = Path(self.out_dir or cfg.out_dir)
         self.ckpt_root = self.out / "checkpoints"
