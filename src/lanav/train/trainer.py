@@ -136,14 +136,12 @@ class Trainer:
         for s in cfg.stages:
             if s not in STAGES:
                 raise ValueError(f"unknown stage {s!r} in cfg.stages; expected some of {STAGES}")
-        for s in cfg.stages:      # a stage's starting checkpoint must exist before any data is built
-            src = self.stage_init_from(s)
+            src = self.stage_init_from(s)   # a stage's starting checkpoint must exist before any data is built
             if src:
                 try:
                     ckpt.resolve_checkpoint(src)
                 except FileNotFoundError as e:
-                    raise FileNotFoundError(f"{s}.init_from={src!r}: {e} (train the run it names first; the "
-                                            "cpu-long preset's is the main job's: `lanav train --preset cpu`)") from e
+                    raise FileNotFoundError(f"{s}.init_from={src!r}: {e} (train the run it names first)") from e
         self.ctx = self.ctx or init_distributed()
         self.out = Path(self.out_dir or cfg.out_dir)
         self.ckpt_root = self.out / "checkpoints"
@@ -273,8 +271,7 @@ class Trainer:
             if opt_state is not None:
                 opt.load_state_dict(opt_state)
                 opt_state = None
-            elif c.update == 0 and self.stage_init_from(stage):
-                src = self.stage_init_from(stage)
+            elif c.update == 0 and (src := self.stage_init_from(stage)):
                 ckpt.load_checkpoint(src, model=self.policy)
                 self.ctx.broadcast_module(self.policy)
                 self.log.info(f"{stage}: initialised from {src}")
