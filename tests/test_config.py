@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
+import typing
 
 import pytest
 import yaml
 
 from lanav.backbones import BACKBONES
-from lanav.config import (CONFIG_DIR, Config, ConfigError, ModelConfig, apply_overrides, config_from_dict, dump_yaml,
-                          load_config, to_dict, validate_config)
+from lanav.config import (CONFIG_DIR, Config, ConfigError, DaggerConfig, ModelConfig, apply_overrides, config_from_dict,
+                          dump_yaml, load_config, to_dict, validate_config)
+from lanav.sim.experts import EXPERTS
 from lanav.sim.types import SimConfig
 
 
@@ -198,9 +200,4 @@ def test_values_set_after_construction_are_checked_by_validation():
 
 def test_the_dagger_expert_choices_are_the_experts_lanav_sim_defines():
     # the config's Literal is written out for type checking; it must not drift from lanav.sim.experts.EXPERTS
-    import typing
-
-    from lanav.config import DaggerConfig
-    from lanav.sim.experts import EXPERTS
-
     assert set(typing.get_args(typing.get_type_hints(DaggerConfig)["expert"])) == set(EXPERTS)
