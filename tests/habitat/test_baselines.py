@@ -156,6 +156,32 @@ def test_policy_refuses_a_goal_embedding_of_another_size():
         p.act(obs, torch.zeros(2, 1, p.layout.size), torch.zeros(2, 1, dtype=torch.long), torch.zeros(2, 1, dtype=torch.bool))
 
 
+def test_from_config_freezes_the_presets_ppo_frozen_modules():
+    """habitat-baselines' PPO optimises (and clips) the parameters that require grad: the modules the
+    lanav preset's ppo.frozen_modules names must not be among them, as in LANav's own PPO."""
+    from omegaconf import OmegaConf
+
+    from lanav.habitat.baselines.policy import lanav_config
+
+    conf = OmegaConf.create({"lanav": {"preset": "tiny", "backbone": "wsla", "overrides": []}})
+    frozen = lanav_config(conf).ppo.frozen_modules
+    assert set(frozen) == {"prev_action_embed", "image_encoder"}          # the tiny preset's
+    p0 = _policy("wsla")
+    p = LANavNetPolicy.from_config(conf, _obs_space(p0), spaces.Discrete(6))
+    frozen_ids = {id(q) for name in frozen for q in getattr(p.lanav, name).parameters()}
+    assert frozen_ids                                                      # both modules have parameters
+    trainable = list(p.policy_parameters())
+    assert trainable and not {id(q) for q in trainable} & frozen_ids
+    assert {id(q) for q in trainable} == {id(q) for q in p.lanav.parameters() if id(q) not in frozen_ids}
+    assert all(not q.requires_grad for name in frozen for q in getattr(p.lanav, name).parameters())
+    # a preset without them keeps every parameter trainable; a name that is no module is refused by name
+    conf2 = OmegaConf.create({"lanav": {"preset": "tiny", "overrides": ["ppo.frozen_modules=[]"]}})
+    p2 = LANavNetPolicy.from_config(conf2, _obs_space(p0), spaces.Discrete(6))
+    assert len(list(p2.policy_parameters())) == len(list(p2.lanav.parameters()))
+    with pytest.raises(ValueError, match="ppo.frozen_modules names 'no_such_module'"):
+        LANavNetPolicy(LANavPolicy(load_config("tiny").model), spaces.Discrete(6), frozen_modules=["no_such_module"])
+
+
 # ---------------------------------------------------------------------------------- habitat-baselines' trainers
 @pytest.fixture(scope="module")
 def root(tmp_path_factory):

@@ -34,6 +34,7 @@ import torch
 from lanav.config import Config, check_ppo_schedule, dump_yaml, from_dict, to_dict
 from lanav.eval import checkpoint as ckpt
 from lanav.eval.validation import evaluate_split
+from lanav.policy.freeze import module_parameters
 from lanav.sim.types import SimConfig
 from lanav.train.dagger import dagger_update
 from lanav.train.distributed import DistContext, init_distributed
@@ -199,14 +200,7 @@ class Trainer:
     def ppo_groups(self) -> tuple[list, list, list]:
         """(actor, critic, frozen) trainable parameters of the PPO stage: the critic head; the modules
         ``ppo.frozen_modules`` names; everything else."""
-        frozen: set[int] = set()
-        for name in self.cfg.ppo.frozen_modules:
-            m = getattr(self.policy, name, None)
-            if not isinstance(m, torch.nn.Module):
-                known = [n for n, _ in self.policy.named_children()]
-                raise ValueError(f"ppo.frozen_modules names {name!r}, which is not a module of the policy "
-                                 f"(its trainable modules: {known})")
-            frozen |= {id(p) for p in m.parameters()}
+        frozen = {id(p) for p in module_parameters(self.policy, self.cfg.ppo.frozen_modules)}
         critic = {id(p) for p in self.policy.critic.parameters()}
         if critic & frozen:
             raise ValueError(f"ppo.frozen_modules {self.cfg.ppo.frozen_modules} freezes the critic")

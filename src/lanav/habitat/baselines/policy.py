@@ -26,7 +26,8 @@ head + critic); everything it computes is LANavPolicy's ``act`` / ``evaluate_act
 
 The action head and the critic are LANav's (``action_head``, ``critic``), not habitat-baselines'
 ``CategoricalNet`` / ``CriticHead``; ``policy_parameters`` are LANavPolicy's trainable parameters
-(a frozen image encoder is not among them). The actions must be LANav's six in LANav's order
+(a frozen image encoder is not among them, nor the modules the ``lanav`` preset's ``ppo.frozen_modules``
+names: frozen as LANav's own PPO freezes them). The actions must be LANav's six in LANav's order
 (stop, move_forward, turn_left, turn_right, look_up, look_down): habitat's ObjectNav task has them.
 """
 
@@ -44,22 +45,29 @@ from lanav.config import load_config
 from lanav.habitat.baselines.state_layout import StateLayout
 from lanav.habitat.goal_sensor import UUID as GOAL_UUID
 from lanav.policy import LANavPolicy, PolicyInputs
+from lanav.policy.freeze import module_parameters
 from lanav.sim.types import NUM_ACTIONS
 
 POLICY_NAME = "LANavNetPolicy"
 RGB_UUID = "rgb"
 
 
-def lanav_model_config(config):
-    """The LANav ``ModelConfig`` a habitat-baselines config names in its ``lanav`` section
-    (``preset``: a name in configs/ or a YAML path; ``backbone``: ``model.backbone``, e.g. wsla or
-    transformer; ``overrides``: further ``key=value`` strings of lanav.config)."""
+def lanav_config(config):
+    """The LANav ``Config`` a habitat-baselines config names in its ``lanav`` section (``preset``: a name
+    in configs/ or a YAML path; ``backbone``: ``model.backbone``, e.g. wsla or transformer; ``overrides``:
+    further ``key=value`` strings of lanav.config). Its ``model`` builds the policy and its
+    ``ppo.frozen_modules`` are frozen in habitat-baselines' PPO, as in LANav's own."""
     if "lanav" not in config:
         raise ValueError(f"{POLICY_NAME} needs a top-level 'lanav' section in the config "
                          "(lanav: {preset: ..., overrides: [...]}); see configs/habitat/baselines_embedded.yaml")
     sec = config.lanav
     overrides = ([f"model.backbone={sec.backbone}"] if sec.get("backbone") else []) + [str(o) for o in sec.get("overrides", [])]
-    return load_config(str(sec.get("preset", "cpu")), overrides).model
+    return load_config(str(sec.get("preset", "cpu")), overrides)
+
+
+def lanav_model_config(config):
+    """The ``ModelConfig`` of :func:`lanav_config`."""
+    return lanav_config(config).model
 
 
 def rows_from_seq_info(rnn_build_seq_info) -> tuple[Tensor, Tensor, Tensor]:
@@ -80,9 +88,13 @@ def rows_from_seq_info(rnn_build_seq_info) -> tuple[Tensor, Tensor, Tensor]:
 
 @baseline_registry.register_policy(name=POLICY_NAME)
 class LANavNetPolicy(NetPolicy):
-    """See the module doc. ``policy``: a LANavPolicy; ``action_space``: habitat's (6 discrete actions)."""
+    """See the module doc. ``policy``: a LANavPolicy; ``action_space``: habitat's (6 discrete actions);
+    ``frozen_modules``: the policy's modules that take no gradient (``ppo.frozen_modules``: their
+    parameters are set ``requires_grad=False``, so habitat-baselines' PPO, which optimises and clips the
+    parameters that require grad, leaves them as they are)."""
 
-    def __init__(self, policy: LANavPolicy, action_space, goal_uuid: str = GOAL_UUID, rgb_uuid: str = RGB_UUID):
+    def __init__(self, policy: LANavPolicy, action_space, goal_uuid: str = GOAL_UUID, rgb_uuid: str = RGB_UUID,
+                 frozen_modules: Iterable[str] = ()):
         Policy.__init__(self, action_space)
         nn.Module.__init__(self)
         n = get_num_actions(action_space)
@@ -95,14 +107,17 @@ class LANavNetPolicy(NetPolicy):
         self.aux_loss_modules = nn.ModuleDict()
         self.layout = StateLayout.of(policy)
         self.goal_uuid, self.rgb_uuid = goal_uuid, rgb_uuid
+        self.frozen_modules = tuple(frozen_modules)
+        for p in module_parameters(policy, self.frozen_modules):
+            p.requires_grad_(False)
 
     @classmethod
     def from_config(cls, config, observation_space, action_space, **kwargs):
-        model = lanav_model_config(config)
+        cfg = lanav_config(config)
         for key in (RGB_UUID, GOAL_UUID):
             if key not in observation_space.spaces:
                 raise ValueError(f"{POLICY_NAME} needs the observation {key!r}; the env gives {sorted(observation_space.spaces)}")
-        return cls(LANavPolicy(model), action_space)
+        return cls(LANavPolicy(cfg.model), action_space, frozen_modules=cfg.ppo.frozen_modules)
 
     # ------------------------------------------------------------------ what habitat-baselines asks
     @property
@@ -165,4 +180,4 @@ class LANavNetPolicy(NetPolicy):
         return values, log_probs, entropy, rnn_hidden_states, {}
 
 
-__all__ = ["LANavNetPolicy", "POLICY_NAME", "lanav_model_config", "rows_from_seq_info"]
+__all__ = ["LANavNetPolicy", "POLICY_NAME", "lanav_config", "lanav_model_config", "rows_from_seq_info"]
