@@ -114,6 +114,41 @@ def test_resume_reproduces_uninterrupted_run_bit_for_bit(tmp_path):
     other.close()
 
 
+def test_resume_from_a_stage_end_with_a_larger_total_trains_on(tmp_path):
+    """Training longer: a finished PPO stage (3 updates, its last segment cut at 1 of 2) resumed with twice the
+    steps goes on from its last checkpoint (mid-segment: a segment starts there), reproducibly; resumed instead
+    from the checkpoint before (a segment boundary), it equals one run with the larger total bit for bit."""
+    short = trainer(tmp_path / "short", "stages=[ppo]", "ppo.total_steps=72", "checkpoint.keep_last=2")
+    short.run()
+    short.close()
+    shutil.copytree(tmp_path / "short", tmp_path / "again")
+    runs = []
+    for name in ("short", "again"):
+        t = trainer(tmp_path / name, "stages=[ppo]", "ppo.total_steps=144")
+        res = t.run(resume=True)
+        t.close()
+        assert res["counters"]["update"] == 0 and res["counters"]["env_steps"] == 144   # 6 updates of 24 steps
+        runs.append(weights(t))
+    for k in runs[0]:
+        assert torch.equal(runs[0][k], runs[1][k]), f"two resumes differ: {k}"
+    long = trainer(tmp_path / "long", "stages=[ppo]", "ppo.total_steps=144")
+    long.run()
+    long.close()
+    src = tmp_path / "boundary"
+    first = trainer(src, "stages=[ppo]", "ppo.total_steps=72", "checkpoint.keep_last=2")
+    first.run()
+    first.close()
+    dirs = sorted(p.name for p in (src / "checkpoints").iterdir() if p.is_dir())
+    assert dirs == ["ckpt-000000000048", "ckpt-000000000072"]
+    (src / "checkpoints" / "latest.json").write_text('{"dir": "ckpt-000000000048"}')   # the segment boundary
+    t = trainer(src, "stages=[ppo]", "ppo.total_steps=144")
+    t.run(resume=True)
+    t.close()
+    a, b = weights(long), weights(t)
+    for k in a:
+        assert torch.equal(a[k], b[k]), f"resumed at a segment boundary with the larger total differs: {k}"
+
+
 def _in_fresh_process(code: str) -> str:
     """Run ``code`` in a new interpreter with this module's names imported; returns its stdout."""
     root = HERE.parents[1]

@@ -17,6 +17,10 @@ and a checkpoint is written at the end of every segment. A run resumed from a ch
 redoes exactly what the uninterrupted run did from that point (bit-for-bit, tested). The cost: the
 episodes in flight at a segment boundary are cut (a negligible share at real interval sizes).
 Validation runs only at segment ends (before the re-seed), so it does not perturb the training RNGs.
+A stage's last checkpoint may end a short segment; a run resumed from it with a larger total for that stage
+(``--resume ppo.total_steps=...``: training longer) starts a segment at that update. From a checkpoint at a
+segment boundary (``checkpoint.keep_last`` keeps the one before the last) it goes on exactly as a single run with
+the larger total would.
 """
 
 from __future__ import annotations
@@ -131,6 +135,7 @@ class Trainer:
     stream: Any = None
     stop_after_updates: int | None = None     # tests: stop (as if killed) after this many updates
     timings: dict[str, float] = field(default_factory=dict)
+    _segment_open: bool = field(default=False, init=False, repr=False)   # a segment's seeds and envs are set
 
     def __post_init__(self) -> None:
         cfg = self.cfg
@@ -272,7 +277,9 @@ class Trainer:
             elif stage == "ppo" and c.update == 0 and "dagger" not in cfg.stages[:c.stage]:
                 self.log.info("ppo: no DAgger stage before it and no ppo.init_from: fine-tuning starts from a random policy")
             while c.update < n_updates:
-                if c.update % seg == 0:
+                # a run resumed from a stage's last checkpoint with a larger total for that stage (training
+                # longer) goes on mid-segment: a segment starts there, as the docstring says
+                if c.update % seg == 0 or not self._segment_open:
                     self._start_segment(c.stage, c.update)
                 info = self._one_update(stage, opt, c.update, n_updates)
                 c.update += 1
@@ -288,6 +295,7 @@ class Trainer:
         return self._final()
 
     def _start_segment(self, stage_idx: int, update: int) -> None:
+        self._segment_open = True
         s = derive_seed(self.cfg.seed, self.ctx.rank, stage_idx, update)
         torch.manual_seed(s)
         np.random.seed(s)
