@@ -29,10 +29,9 @@ from pathlib import Path
 
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # --fake-env: the tests' corridor env
+sys.path.insert(0, str(Path(__file__).resolve().parent))   # bench_train (which puts the repo root on the path too)
 
-from bench_train import warm_goal_fields  # noqa: E402
+from bench_train import BENCH_OVERRIDES, env_kwargs, warm_trainer  # noqa: E402
 
 
 def measure(stage: str, updates: int, fake_env: bool = False, envs: int = 0) -> dict:
@@ -42,24 +41,11 @@ def measure(stage: str, updates: int, fake_env: bool = False, envs: int = 0) -> 
     from lanav.train.rollout import Collector, EpisodeStats, RolloutBuffer
     from lanav.train.trainer import Trainer
 
-    extra = [f"stages=[{stage}]", "eval.interval_steps=0", "checkpoint.interval_steps=0", "logging.tensorboard=false",
-             "logging.progress=false", "dagger.total_steps=1000000000", "ppo.total_steps=1000000000",
-             "ppo.critic_warmup_start=0", "ppo.critic_update_start=0", "ppo.actor_warmup_start=0",
-             "ppo.actor_update_start=0"] + ([f"rollout.num_envs={envs}"] if envs else [])
+    extra = [f"stages=[{stage}]"] + BENCH_OVERRIDES + ([f"rollout.num_envs={envs}"] if envs else [])
     cfg = load_config("cpu", extra)
-    kw = {}
-    if fake_env:
-        from tests.fakes.corridor import CorridorVectorEnv
-
-        kw["make_env"] = lambda c, n, seed: CorridorVectorEnv(n, length=9, max_steps=c.sim.max_steps, size=c.sim.width,
-                                                              seed=seed)
     with tempfile.TemporaryDirectory() as out:
-        tr = Trainer(cfg, out_dir=out, **kw)
-        ds = getattr(tr.env, "dataset", None)
-        if ds is not None:        # homes in the renderer's atlas and goal fields now, not in the timing
-            for sid in ds.scene_ids:
-                tr.env.atlas.index(ds.home(sid))
-            warm_goal_fields(ds)
+        tr = Trainer(cfg, out_dir=out, **env_kwargs(fake_env))
+        warm_trainer(tr)            # homes in the renderer's atlas and goal fields now, not in the timing
         opt = tr.make_optimizer(stage)
         tr._start_segment(0, 0)
         tr.policy.train()
@@ -83,6 +69,7 @@ def measure(stage: str, updates: int, fake_env: bool = False, envs: int = 0) -> 
         for _ in range(updates):
             collect(bufs[0])
             learn(bufs[0])
+            actor.load_state_dict(tr.policy.state_dict())   # the actor acts with the new weights, as overlapped
         seq_wall, seq_cpu = time.perf_counter() - w, time.process_time() - c
         collect(bufs[0])
         w, c = time.perf_counter(), time.process_time()

@@ -64,30 +64,45 @@ def warm_goal_fields(ds) -> dict:
     return {"fields": GOAL_FIELDS.computed - before, "seconds": time.perf_counter() - t}
 
 
+# a benchmark trainer: no validation, checkpoints or logs; stages that never end; PPO's actor trains from update 0
+BENCH_OVERRIDES = ["eval.interval_steps=0", "checkpoint.interval_steps=0", "logging.tensorboard=false",
+                   "logging.progress=false", "dagger.total_steps=1000000000", "ppo.total_steps=1000000000",
+                   "ppo.critic_warmup_start=0", "ppo.critic_update_start=0", "ppo.actor_warmup_start=0",
+                   "ppo.actor_update_start=0"]
+
+
+def env_kwargs(fake_env: bool) -> dict:
+    """Trainer kwargs: with ``fake_env`` the tests' corridor env (no simulator cost), else the default env."""
+    if not fake_env:
+        return {}
+    from tests.fakes.corridor import CorridorVectorEnv
+
+    return {"make_env": lambda c, n, seed: CorridorVectorEnv(n, length=9, max_steps=c.sim.max_steps, size=c.sim.width,
+                                                             seed=seed)}
+
+
+def warm_trainer(tr, warm_fields: bool = True) -> dict:
+    """One-time costs of a run paid before the timing: every home built and added to the renderer's atlas
+    (~15 ms a home, once) and (``warm_fields``) the training split's goal fields; returns the fields' warm-up."""
+    ds = getattr(tr.env, "dataset", None)
+    atlas = getattr(tr.env, "atlas", None)
+    for sid in getattr(ds, "scene_ids", []):
+        home = ds.home(sid)
+        if atlas is not None:
+            atlas.index(home)
+    return warm_goal_fields(ds) if warm_fields and ds is not None else {"fields": 0, "seconds": 0.0}
+
+
 def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: int, fake_env: bool,
              bf16: bool, backbone: str, warm_fields: bool = True) -> dict:
     from lanav.config import load_config
     from lanav.train.trainer import Trainer
 
-    extra = [f"model.backbone={backbone}", f"stages=[{stage}]", "eval.interval_steps=0", "checkpoint.interval_steps=0",
-             "logging.tensorboard=false", "logging.progress=false", f"bf16={str(bf16).lower()}",
-             "dagger.total_steps=1000000000", "ppo.total_steps=1000000000",
-             "ppo.critic_warmup_start=0", "ppo.critic_update_start=0", "ppo.actor_warmup_start=0", "ppo.actor_update_start=0"]
+    extra = [f"model.backbone={backbone}", f"stages=[{stage}]", f"bf16={str(bf16).lower()}"] + BENCH_OVERRIDES
     cfg = load_config("cpu", overrides + extra)
-    kw = {}
-    if fake_env:
-        from tests.fakes.corridor import CorridorVectorEnv
-
-        kw["make_env"] = lambda c, n, seed: CorridorVectorEnv(n, length=9, max_steps=c.sim.max_steps, size=c.sim.width, seed=seed)
     with tempfile.TemporaryDirectory() as out:
-        tr = Trainer(cfg, out_dir=out, **kw)
-        ds = getattr(tr.env, "dataset", None)
-        atlas = getattr(tr.env, "atlas", None)
-        for sid in getattr(ds, "scene_ids", []):   # build every home now: lazy loading is not per-step sim cost
-            home = ds.home(sid)
-            if atlas is not None:                  # nor is adding it to the renderer's atlas (~15 ms a home, once)
-                atlas.index(home)
-        fields = warm_goal_fields(ds) if warm_fields and ds is not None else {"fields": 0, "seconds": 0.0}
+        tr = Trainer(cfg, out_dir=out, **env_kwargs(fake_env))
+        fields = warm_trainer(tr, warm_fields)
         opt = tr.make_optimizer(stage)
         n_updates = tr.stage_updates(stage)
         tr._start_segment(0, 0)
@@ -126,13 +141,8 @@ def bf16_curve(updates: int, fake_env: bool, backbone: str, overrides: list[str]
                                               "checkpoint.interval_steps=0", "logging.tensorboard=false",
                                               "logging.progress=false", f"bf16={str(bf16).lower()}",
                                               "dagger.total_steps=1000000000"])
-        kw = {}
-        if fake_env:
-            from tests.fakes.corridor import CorridorVectorEnv
-
-            kw["make_env"] = lambda c, n, seed: CorridorVectorEnv(n, length=9, max_steps=c.sim.max_steps, size=c.sim.width, seed=seed)
         with tempfile.TemporaryDirectory() as d:
-            tr = Trainer(cfg, out_dir=d, **kw)
+            tr = Trainer(cfg, out_dir=d, **env_kwargs(fake_env))
             opt = tr.make_optimizer("dagger")
             tr._start_segment(0, 0)
             nll, learn_s = [], 0.0

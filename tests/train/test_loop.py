@@ -122,6 +122,7 @@ def test_resume_from_a_stage_end_with_a_larger_total_trains_on(tmp_path):
     short.run()
     short.close()
     shutil.copytree(tmp_path / "short", tmp_path / "again")
+    shutil.copytree(tmp_path / "short", tmp_path / "boundary")
     runs = []
     for name in ("short", "again"):
         t = trainer(tmp_path / name, "stages=[ppo]", "ppo.total_steps=144")
@@ -135,9 +136,6 @@ def test_resume_from_a_stage_end_with_a_larger_total_trains_on(tmp_path):
     long.run()
     long.close()
     src = tmp_path / "boundary"
-    first = trainer(src, "stages=[ppo]", "ppo.total_steps=72", "checkpoint.keep_last=2")
-    first.run()
-    first.close()
     dirs = sorted(p.name for p in (src / "checkpoints").iterdir() if p.is_dir())
     assert dirs == ["ckpt-000000000048", "ckpt-000000000072"]
     (src / "checkpoints" / "latest.json").write_text('{"dir": "ckpt-000000000048"}')   # the segment boundary

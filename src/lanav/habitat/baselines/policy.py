@@ -107,8 +107,7 @@ class LANavNetPolicy(NetPolicy):
         self.aux_loss_modules = nn.ModuleDict()
         self.layout = StateLayout.of(policy)
         self.goal_uuid, self.rgb_uuid = goal_uuid, rgb_uuid
-        self.frozen_modules = tuple(frozen_modules)
-        for p in module_parameters(policy, self.frozen_modules):
+        for p in module_parameters(policy, frozen_modules):
             p.requires_grad_(False)
 
     @classmethod
