@@ -34,33 +34,36 @@ STEP_NAMES: tuple[str, ...] = ("train_main", "eval_main", "distance", "memory", 
 
 @dataclass
 class StudyConfig:
-    """What the study runs. Defaults: the ``cpu`` preset (its short-episode data), sized for ~2 hours on 2 CPU cores."""
+    """What the study runs. Defaults: the ``cpu`` preset's two-stage recipe (DAgger then PPO, on its
+    short-episode data) at half its budget, 3 seeds, sized for ~2 hours on 2 CPU cores (docs/study)."""
 
     out: str = "study"
     preset: str = "cpu"
     overrides: list[str] = field(default_factory=list)        # key=value for every training run
     backbones: tuple[str, ...] = paper.BACKBONE_ORDER
-    seeds: tuple[int, ...] = (0, 1)
-    train_steps: int = 150_000            # DAgger env steps per training run (~4.5 min each on one core)
-    ppo_steps: int = 0                    # PPO env steps per run after DAgger (0: DAgger only)
+    seeds: tuple[int, ...] = (0, 1, 2)
+    # the budget of every planned run: the cpu preset's recipe at half its steps (300k + 600k there),
+    # ~6 min per run on one core; 32 runs of it are most of the study's time
+    train_steps: int = 150_000            # DAgger env steps per training run
+    ppo_steps: int = 300_000              # PPO env steps per run after DAgger (0: DAgger only)
     eval_episodes: int = 100              # per split (the first N of each split: every policy sees the same ones)
     eval_num_envs: int = 30               # one batched env per split: acting is batched, ~1.7x the rate of 8
     eval_max_steps: int | None = None     # None: the preset's episode cap
     deterministic: bool = False           # evaluation actions: sampled (habitat-baselines' way) or argmax
     memory_l: tuple[int, int] = (1, 100)  # Transformer windows compared at the same budget and rollout length
-    # seeds of the memory runs; None: the first of ``seeds`` (each seed costs two 600k-step runs, ~24 min
-    # of the study; docs/study ran 0,1 to show the gap is not one seed's luck)
+    # seeds of the memory runs; None: the first of ``seeds`` (each seed costs two runs)
     memory_seeds: tuple[int, ...] | None = None
-    # DAgger env steps of each memory run (None: train_steps). Longer than the main runs: at 150k steps
-    # neither window has learned enough for memory to show (docs/study, README "Memory matters")
-    memory_train_steps: int | None = 600_000
+    # DAgger env steps of each memory run (None: train_steps, and its PPO stage as every run). The
+    # DAgger-only study of 2026-12-13 needed 600k here: at 150k DAgger steps neither window had learned
+    # enough for memory to show; the two-stage recipe learns more at its budget
+    memory_train_steps: int | None = None
     # evaluation episodes per split of the memory check (None: the whole split; cpu preset: 1,114 in
     # all): the difference it looks for is a few points, so it needs more episodes than Table 1
     memory_episodes: int | None = None
     context_backbones: tuple[str, ...] = ("transformer", "wsla")
     context_l_train: tuple[int, ...] = (16, 64)     # in addition to the preset's l (own runs: restarted context)
     context_l_test: tuple[int, ...] = (8, 32, 128, 500)
-    context_episodes: int = 10            # per split, for each (policy, l_test)
+    context_episodes: int = 30            # per split, for each (policy, l_test)
     ablation_expand: int = 4              # E of the expanded variants (the paper: 4)
     transfer_finetune_steps: int = 20_000
     transfer_episodes: int = 40
