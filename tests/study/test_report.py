@@ -107,3 +107,76 @@ def test_context_section_says_what_l_train_meant():
 
     assert "restarted its context" in _context_training_text({"runs": {"wsla_l32_ctxrollout_s0": {}}})
     assert "carried their state" in _context_training_text({"runs": {"wsla_l16_s0": {}}})
+
+
+def _recs(succ, split="val_seen", dist=2.0):
+    from lanav.eval.records import EpisodeRecord
+
+    return [EpisodeRecord(episode_id=str(i), split=split, scene_id="s", success=float(v), spl=0.5 * v, soft_spl=0.1,
+                          geodesic_distance=dist) for i, v in enumerate(succ)]
+
+
+def test_paired_over_seeds_pools_every_seed_episode_as_a_pair():
+    from lanav.eval.metrics import paired_episodes, paired_over_seeds
+
+    # the same 3 episodes under two seeds: seed 0 A - B = (1, 0, 0), seed 1 = (0, -1, 1)
+    pairs = {0: (_recs([1, 1, 0]), _recs([0, 1, 0])), 1: (_recs([0, 0, 1]), _recs([0, 1, 0]))}
+    p = paired_over_seeds(pairs)
+    d = 100.0 * np.array([1, 0, 0, 0, -1, 1])
+    assert p["success"]["n"] == 6
+    assert p["success"]["diff"] == pytest.approx(d.mean())
+    assert p["success"]["se"] == pytest.approx(d.std(ddof=1) / np.sqrt(6))
+    # unlike one paired_episodes call over both seeds' records, which refuses the repeated episode ids
+    with pytest.raises(ValueError, match="more than once"):
+        paired_episodes(pairs[0][0] + pairs[1][0], pairs[0][1] + pairs[1][1])
+    with pytest.raises(ValueError, match="same episodes"):
+        paired_over_seeds({0: (_recs([1, 1, 0]), _recs([0, 1]))})
+    with pytest.raises(ValueError, match="at least one seed"):
+        paired_over_seeds({})
+
+
+def test_paired_by_split_and_bin_groups_pairs_and_keeps_empty_groups():
+    import math
+
+    from lanav.eval.metrics import paired_by_split_and_bin
+
+    a = _recs([1, 1], "val_seen", 2.0) + _recs([1, 0], "val_unseen", 10.0)
+    b = _recs([0, 1], "val_seen", 2.0) + _recs([1, 1], "val_unseen", 10.0)
+    p = paired_by_split_and_bin({0: (a, b)}, ("val_seen", "val_seen_synonyms", "val_unseen"))
+    assert p["all"]["success"]["n"] == 4 and p["all"]["success"]["diff"] == pytest.approx(0.0)
+    assert p["splits"]["val_seen"]["success"]["diff"] == pytest.approx(50.0)
+    assert p["splits"]["val_unseen"]["success"]["diff"] == pytest.approx(-50.0)
+    assert p["splits"]["val_seen_synonyms"]["success"]["n"] == 0
+    assert math.isnan(p["splits"]["val_seen_synonyms"]["success"]["diff"])
+    assert p["bins"]["0-8m"]["success"]["diff"] == pytest.approx(50.0)
+    assert p["bins"]["8-15m"]["success"]["diff"] == pytest.approx(-50.0) and p["bins"]["15m+"]["success"]["n"] == 0
+    assert set(p["seeds"]) == {"0"} and p["seeds"]["0"]["success"]["n"] == 4
+
+
+def test_point_se_is_the_standard_error_of_the_split_average():
+    from lanav.study.context_scaling import point_se
+
+    x, y = np.array([1, 0, 0, 1.0]), np.array([1, 1, 1, 0.0])
+    evals = [{"val_seen": _recs(x), "val_unseen": _recs(y, "val_unseen")}]
+    want = 100 * np.sqrt(x.var(ddof=1) / 4 + y.var(ddof=1) / 4) / 2
+    assert point_se(evals) == pytest.approx(want)
+    curves, se = {"wsla": {32: {8: 10.0, 64: 12.0}}}, {"wsla": {32: {8: 1.5, 64: 2.0}}}
+    assert "12.0 ± 2.0" in context_table(curves, se)
+
+
+def test_paired_cells_star_what_is_two_standard_errors_away():
+    from lanav.study.report import paired_verdict
+    from lanav.study.tables import PAIRED_SPLIT_COLUMNS, fmt_paired, paired_table
+
+    clear = {"success": {"diff": 5.0, "se": 2.0, "n": 900}}
+    close = {"success": {"diff": 3.0, "se": 2.0, "n": 900}}
+    assert fmt_paired(clear) == "+5.0 ± 2.0*" and fmt_paired(close) == "+3.0 ± 2.0"
+    assert fmt_paired({"success": {"diff": float("nan"), "se": float("nan"), "n": 0}}) == "-"
+    assert "clearly higher" in paired_verdict("WSLA", "B", clear)
+    assert "clearly lower" in paired_verdict("WSLA", "B", {"success": {"diff": -5.0, "se": 2.0, "n": 9}})
+    assert "not distinguishable" in paired_verdict("WSLA", "B", close, 6.3) and "+6.3" in paired_verdict("W", "B", close, 6.3)
+    m = {"success": {"diff": 1.0, "se": 0.4, "n": 10}, "spl": {"diff": -1.0, "se": 1.0, "n": 10},
+         "soft_spl": {"diff": 0.0, "se": 1.0, "n": 10}}
+    row = {"all": m, "splits": {"val_seen": m}, "seeds": {"0": m}}
+    t = paired_table({"WSLA - X": row}, PAIRED_SPLIT_COLUMNS, {"WSLA - X": 6.3})
+    assert "| WSLA - X | +1.0 ± 0.4* | - | - | +1.0 ± 0.4* | -1.0 ± 1.0 | +0.0 ± 1.0 | 10 | 0: +1.0 ± 0.4* | +6.3 |" in t

@@ -33,7 +33,7 @@ def test_study_smoke_on_fakes(tmp_path):
     from dataclasses import replace
 
     cfg = replace(smoke_config(str(tmp_path / "s")), backbones=("transformer", "wsla"), trajectories=0,
-                  eval_max_steps=8, memory_seeds=(0, 1))
+                  eval_max_steps=8, seeds=(0, 1), memory_seeds=(0, 1))
     logs = []
     st = Study(cfg, make_train_env=train_env, env_factory=eval_env, datasets=fake_data(0), hssd_datasets=fake_data(10),
                log=logs.append)
@@ -51,9 +51,24 @@ def test_study_smoke_on_fakes(tmp_path):
     assert set(res["context"]["curves"]) == {"transformer", "wsla"}
     assert set(res["context"]["curves"]["wsla"]) == {"4", "8"}            # l_train: extra 4 and the preset's 8
     assert set(res["ablation"]["avg_sr"]) == {"none", "uniform", "learned"}
+    # the paired tests of the paper's claims: WSLA minus the other backbones (Table 1's episodes), by
+    # distance bin (the 1-30 m episodes), each ablation step; every (seed, episode) is one pair
+    for paired in (res["eval_main"]["paired"]["transformer"], res["distance"]["paired"],
+                   *res["ablation"]["paired"].values()):
+        assert set(paired["seeds"]) == {"0", "1"}
+        assert paired["all"]["success"]["n"] == sum(p["success"]["n"] for p in paired["seeds"].values()) > 0
+        assert paired["all"]["success"]["n"] == sum(p["success"]["n"] for p in paired["splits"].values())
+        assert paired["all"]["success"]["n"] == sum(p["success"]["n"] for p in paired["bins"].values())
+    assert set(res["eval_main"]["paired"]) == {"transformer"}
+    assert set(res["ablation"]["paired"]) == {"uniform-none", "learned-uniform", "learned-none"}
+    se = res["context"]["se"]
+    assert {bb: {k: set(v) for k, v in c.items()} for bb, c in se.items()} == \
+        {bb: {k: set(v) for k, v in c.items()} for bb, c in res["context"]["curves"].items()}
     assert set(res["transfer"]) == {"zero_shot", "finetune"}
     text = report.read_text()
     assert "Each seed alone" in report.read_text()
+    assert "Paired differences, WSLA minus each backbone" in text and "WSLA - the Transformer SR over" in text
+    assert "Each step of the ablation, paired" in text and "Paired by episode and seed" in text
     for title in ("Table 1", "Distance-stratified", "Memory matters", "Context length", "WSLA ablation", "Efficiency",
                   "Transfer", "paper", "Expert (OVON teacher"):
         assert title in text, title
@@ -70,7 +85,7 @@ def test_study_smoke_on_fakes(tmp_path):
     assert FakeVectorEnv.started == []
     # continuing the folder with other settings is refused; rewriting the report alone is not
     with pytest.raises(ValueError, match="other settings"):
-        Study(replace(cfg, seeds=(0, 1)), make_train_env=train_env, env_factory=eval_env, datasets=fake_data(0),
+        Study(replace(cfg, seeds=(0, 1, 2)), make_train_env=train_env, env_factory=eval_env, datasets=fake_data(0),
               hssd_datasets=fake_data(10), log=logs.append).run()
     Study(replace(StudyConfig(out=cfg.out), steps=("report",)), log=logs.append).run()
 

@@ -8,8 +8,8 @@ standard deviations (ddof=1, NaN for a single seed: one run says nothing about s
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
-from typing import Iterable, Mapping, Sequence
+from dataclasses import asdict, dataclass, replace
+from typing import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -215,7 +215,12 @@ def paired_episodes(a: Iterable[EpisodeRecord], b: Iterable[EpisodeRecord],
     the mean difference and its standard error (percent points; s.e. = std(d, ddof=1) / sqrt(n)).
     Pairing removes the spread of episode difficulty, so it detects a smaller difference than two
     independent proportions. Episodes that only one side ran are an error, not dropped."""
+    a, b = list(a), list(b)
     ra, rb = {r.key: r for r in a}, {r.key: r for r in b}
+    for side, recs, by in (("A", a, ra), ("B", b, rb)):
+        if len(by) != len(recs):
+            raise ValueError(f"paired comparison: {len(recs) - len(by)} episode(s) of side {side} appear more than once "
+                             "(several seeds' records of one episode: use paired_over_seeds)")
     if set(ra) != set(rb):
         only = sorted(set(ra) ^ set(rb))
         raise ValueError(f"paired comparison needs the same episodes on both sides; {len(only)} differ, e.g. {only[:3]}")
@@ -226,6 +231,49 @@ def paired_episodes(a: Iterable[EpisodeRecord], b: Iterable[EpisodeRecord],
         se = float(d.std(ddof=1) / math.sqrt(len(d))) if len(d) > 1 else math.nan
         out[m] = {"diff": float(d.mean()) if len(d) else math.nan, "se": se, "n": len(d)}
     return out
+
+
+def seed_tagged(records: Iterable[EpisodeRecord], seed: int) -> list[EpisodeRecord]:
+    """``records`` with the seed in their episode id, so that the same episode run by several seeds'
+    checkpoints counts as one pair per seed in ``paired_episodes``."""
+    return [replace(r, episode_id=f"s{seed}/{r.episode_id}") for r in records]
+
+
+def paired_over_seeds(pairs: Mapping[int, tuple[Sequence[EpisodeRecord], Sequence[EpisodeRecord]]],
+                      metrics: Sequence[str] = PAIRED_METRICS) -> dict[str, dict[str, float]]:
+    """A - B per episode, pooled over seeds: ``pairs`` maps a seed to (A's records, B's records) on the
+    same episodes (A and B trained with that seed); every (seed, episode) is one pair (``seed_tagged``). The standard
+    error counts episode pairs, so the spread between seeds shows only through the pairs it moves; the
+    caller reports the seeds alone beside it (``paired_episodes`` per seed)."""
+    if not pairs:
+        raise ValueError("paired_over_seeds needs at least one seed's (A, B) records, got none")
+    a = [x for s, (ra, _) in sorted(pairs.items()) for x in seed_tagged(ra, s)]
+    b = [x for s, (_, rb) in sorted(pairs.items()) for x in seed_tagged(rb, s)]
+    return paired_episodes(a, b, metrics)
+
+
+def paired_groups(pairs: Mapping[int, tuple[Sequence[EpisodeRecord], Sequence[EpisodeRecord]]],
+                  group: Callable[[EpisodeRecord], str], groups: Sequence[str],
+                  metrics: Sequence[str] = PAIRED_METRICS) -> dict[str, dict[str, dict[str, float]]]:
+    """``paired_over_seeds`` within each group (a split, a distance bin: ``group(record)``, the same for
+    both sides of a pair), every name of ``groups`` present; a group without episodes has n = 0 and NaN."""
+    out = {}
+    for g in groups:
+        sub = {s: ([x for x in ra if group(x) == g], [x for x in rb if group(x) == g]) for s, (ra, rb) in pairs.items()}
+        if any(ra for ra, _ in sub.values()) or any(rb for _, rb in sub.values()):
+            out[g] = paired_over_seeds(sub, metrics)
+        else:
+            out[g] = {m: {"diff": math.nan, "se": math.nan, "n": 0} for m in metrics}
+    return out
+
+
+def paired_by_split_and_bin(pairs: Mapping[int, tuple[Sequence[EpisodeRecord], Sequence[EpisodeRecord]]],
+                            splits: Sequence[str]) -> dict[str, dict]:
+    """A - B paired over seeds: "all" (every episode), per split, and per distance bin (pooled splits)."""
+    return {"all": paired_over_seeds(pairs),
+            "splits": paired_groups(pairs, lambda r: r.split, splits),
+            "bins": paired_groups(pairs, lambda r: distance_bin(r.geodesic_distance), [n for n, _, _ in DISTANCE_BINS]),
+            "seeds": {str(s): paired_episodes(ra, rb) for s, (ra, rb) in sorted(pairs.items())}}
 
 
 # ---------------------------------------------------------------- JSON round trips (study state -> report)

@@ -16,42 +16,68 @@ import numpy as np
 from lanav.eval.evaluate import EvalOptions, evaluate_checkpoint
 from lanav.eval.runner import default_env_factory
 from lanav.study.figures import save_figure
-from lanav.study.tables import markdown_table
+from lanav.study.tables import fmt_number, markdown_table
 
 
 def context_sweep(checkpoints: Mapping[str, Mapping[int, Sequence[str | Path]]], l_tests: Sequence[int],
                   options: EvalOptions, out_dir: str | Path | None, env_factory: Callable[..., Any] = default_env_factory,
-                  datasets: dict | None = None) -> dict[str, dict[int, dict[int, float]]]:
-    """backbone -> l_train -> [checkpoints]  ==>  backbone -> l_train -> l_test -> SR (split-average, seed-mean)."""
+                  datasets: dict | None = None, se: dict | None = None) -> dict[str, dict[int, dict[int, float]]]:
+    """backbone -> l_train -> [checkpoints]  ==>  backbone -> l_train -> l_test -> SR (split-average, seed-mean).
+
+    ``se``: a dict to fill with the same shape of standard errors of each point (percent points: the
+    split-average of per-episode successes over every checkpoint's episodes, ``point_se``)."""
     out: dict[str, dict[int, dict[int, float]]] = {}
     for bb, by_l in checkpoints.items():
         out[bb] = {}
+        if se is not None:
+            se[bb] = {}
         for l_train, cks in by_l.items():
             if not cks:
                 raise ValueError(f"context sweep: no checkpoint for {bb} with l_train={l_train}")
             out[bb][int(l_train)] = {}
+            if se is not None:
+                se[bb][int(l_train)] = {}
             for l_test in l_tests:
-                srs = []
+                srs, evals = [], []
                 for ck in cks:
                     res = evaluate_checkpoint(ck, replace(options, context_length=int(l_test)), out_dir,
                                               env_factory=env_factory, datasets=datasets)
                     if res.backbone != bb:
                         raise ValueError(f"context sweep: {ck} is a {res.backbone} checkpoint, listed under {bb}")
                     srs.append(float(np.mean([s.sr for s in res.summaries.values()])))
+                    evals.append(res.records)
                 out[bb][int(l_train)][int(l_test)] = float(np.mean(srs))
+                if se is not None:
+                    se[bb][int(l_train)][int(l_test)] = point_se(evals)
     return out
 
 
-def context_table(curves: Mapping[str, Mapping[int, Mapping[int, float]]]) -> str:
+def point_se(evals: Sequence[Mapping[str, Sequence[Any]]]) -> float:
+    """Standard error (percent points) of the mean over checkpoints of the mean over splits of SR, from
+    each (checkpoint, split)'s per-episode successes (sample variance / n; NaN with one episode)."""
+    terms = []
+    for recs in evals:
+        for rs in recs.values():
+            x = np.array([r.success for r in rs], np.float64)
+            terms.append(x.var(ddof=1) / len(x) if len(x) > 1 else np.nan)
+    return float(100.0 * np.sqrt(np.sum(terms)) / len(terms)) if terms else float("nan")
+
+
+def context_table(curves: Mapping[str, Mapping[int, Mapping[int, float]]],
+                  se: Mapping[str, Mapping[int, Mapping[int, float]]] | None = None) -> str:
+    """SR per (backbone, l_train) row and l_test column; ``se``: each cell as "SR ± s.e."."""
     l_tests = sorted({lt for by in curves.values() for c in by.values() for lt in c})
     rows = []
     for bb, by in curves.items():
         for l_train, c in sorted(by.items()):
-            rows.append([bb, str(l_train)] + [f"{c[lt]:.1f}" if lt in c else "-" for lt in l_tests])
+            e = (se or {}).get(bb, {}).get(l_train, {})
+            rows.append([bb, str(l_train)] + [("-" if lt not in c else f"{c[lt]:.1f} ± {fmt_number(e[lt])}" if lt in e
+                                               else f"{c[lt]:.1f}") for lt in l_tests])
     return markdown_table(["Backbone", "l_train"] + [f"l_test={lt}" for lt in l_tests], rows)
 
 
-def plot_context_scaling(curves: Mapping[str, Mapping[int, Mapping[int, float]]], path: str | Path) -> Path:
+def plot_context_scaling(curves: Mapping[str, Mapping[int, Mapping[int, float]]], path: str | Path,
+                         se: Mapping[str, Mapping[int, Mapping[int, float]]] | None = None) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -64,7 +90,10 @@ def plot_context_scaling(curves: Mapping[str, Mapping[int, Mapping[int, float]]]
     for ax, (bb, by) in zip(axes[0], curves.items()):
         for l_train, c in sorted(by.items()):
             xs = sorted(c)
-            ax.plot(xs, [c[x] for x in xs], marker="o", ms=3, label=f"l_train={l_train}")
+            e = (se or {}).get(bb, {}).get(l_train)
+            ax.errorbar(xs, [c[x] for x in xs], yerr=[e[x] for x in xs] if e else None, marker="o", ms=3, capsize=2,
+                        label=f"l_train={l_train}")
+            ax.set_xscale("log")
         ax.set_title(TITLES.get(bb, bb))
         ax.set_xlabel("l_test")
         ax.grid(alpha=0.3)

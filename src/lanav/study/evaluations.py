@@ -4,6 +4,7 @@ worker-pool pass that runs many at once so that later ``evaluate`` calls find th
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Mapping
 
 from lanav.eval.evaluate import CheckpointEval, EvalOptions, evaluate_checkpoint
 from lanav.eval.metrics import VAL_SPLITS, Summary
@@ -54,6 +55,14 @@ def records(ctx: StudyContext, name: str, opts: EvalOptions) -> list[EpisodeReco
     """Every episode record of the recorded run ``name``, split after split."""
     r = evaluate(ctx, ctx.state.run_by_name(name)["checkpoint"], opts, name)
     return [x for sp in r.records for x in r.records[sp]]
+
+
+def seed_pairs(ctx: StudyContext, a: Mapping[str, Mapping], b: Mapping[str, Mapping], opts: EvalOptions
+               ) -> dict[int, tuple[list[EpisodeRecord], list[EpisodeRecord]]]:
+    """seed -> (records of A's run, records of B's run) on ``opts``' episodes, for the seeds both groups
+    have; ``a`` / ``b``: recorded run name -> its record (with "seed")."""
+    by_a, by_b = ({int(r["seed"]): n for n, r in g.items()} for g in (a, b))
+    return {s: (records(ctx, by_a[s], opts), records(ctx, by_b[s], opts)) for s in sorted(set(by_a) & set(by_b))}
 
 
 def memory_jobs(ctx: StudyContext) -> list[Job]:

@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import html as html_lib
 import json
+import re
 from pathlib import Path
 from typing import Any, Mapping
 
-from lanav.study import paper_numbers as paper
 from lanav.eval.metrics import VAL_SPLITS, mean_std_from_json, seed_row_from_json, summary_from_json
-from lanav.study.tables import ablation_table, distance_table, fmt_number, hssd_table, markdown_table, table1
+from lanav.sim.episodes import EpisodeRules
+from lanav.study import paper_numbers as paper
+from lanav.study.tables import (PAIRED_BIN_COLUMNS, PAIRED_SPLIT_COLUMNS, ablation_table, distance_table, fmt_number,
+                                hssd_table, is_clear, markdown_table, paired_table, table1)
 
 
 def _section_setup(state: Mapping, elapsed: float | None) -> list[str]:
@@ -46,8 +49,6 @@ def _section_setup(state: Mapping, elapsed: float | None) -> list[str]:
 
 def _data_text(state: Mapping) -> str:
     """Which episodes the study trained and evaluated on (from the pinned datasets' generation.json)."""
-    from lanav.sim.episodes import EpisodeRules
-
     out = []
     for key, root in (state.get("dataset_roots") or {}).items():
         meta = Path(root) / "generation.json"
@@ -87,9 +88,46 @@ def _section_table1(res: Mapping) -> list[str]:
         lines.append("The paper's ranking of the same backbones: " + " > ".join(paper.TITLES[b] for b in p_order) + ".")
         if "wsla" in ours and "transformer" in ours:
             d = ours["wsla"] - ours["transformer"]
-            lines.append(f"WSLA - Transformer Avg SR: ours {d:+.1f}, paper {paper.TABLE1['wsla']['avg'][0] - paper.TABLE1['transformer']['avg'][0]:+.1f}.")
+            lines.append(f"WSLA - Transformer Avg SR: ours {d:+.1f}, paper {_paper_avg_delta('transformer'):+.1f}.")
         lines.append("")
+    return lines + _paired_main(res.get("paired") or {})
+
+
+def _paper_avg_delta(b: str, a: str = "wsla") -> float | None:
+    """The paper's Table 1 Avg SR of ``a`` minus ``b``."""
+    if a not in paper.TABLE1 or b not in paper.TABLE1:
+        return None
+    return paper.TABLE1[a]["avg"][0] - paper.TABLE1[b]["avg"][0]
+
+
+PAIRED_NOTE = ("points ± one standard error of the mean paired difference, pooled over seeds, each seed's checkpoints on "
+               "the same episodes; * = more than two standard errors from zero. The standard error counts episodes; "
+               "the per-seed column shows whether the seeds agree")
+
+
+def _paired_main(paired: Mapping) -> list[str]:
+    """WSLA minus every other backbone, episode by episode (eval_main's ``paired``)."""
+    if not paired:
+        return []
+    rows = {f"WSLA - {paper.TITLES.get(b, b)}": v for b, v in paired.items()}
+    deltas = {f"WSLA - {paper.TITLES.get(b, b)}": _paper_avg_delta(b) for b in paired}
+    lines = [f"Paired differences, WSLA minus each backbone ({PAIRED_NOTE}):", "",
+             paired_table(rows, PAIRED_SPLIT_COLUMNS, deltas), ""]
+    if "transformer" in paired:
+        lines += [paired_verdict("WSLA", "the Transformer", paired["transformer"]["all"], _paper_avg_delta("transformer")), ""]
     return lines
+
+
+def paired_verdict(a: str, b: str, d: Mapping, paper_delta: float | None = None) -> str:
+    """One sentence: is A - B (a ``paired_episodes`` result) clearly positive, clearly negative or neither?"""
+    v = d["success"]
+    if v["n"] == 0:
+        return f"{a} vs {b}: no paired episodes."
+    how = ("clearly higher" if v["diff"] > 0 else "clearly lower") if is_clear(v) else "not distinguishable (within two standard errors)"
+    text = f"{a} - {b} SR over {v['n']} paired episodes: {v['diff']:+.1f} ± {v['se']:.1f} points: {a}'s SR is {how}"
+    if paper_delta is not None:
+        text += f"; the paper's Δ Avg SR: {paper_delta:+.1f}"
+    return text + "."
 
 
 def _section_distance(res: Mapping) -> list[str]:
@@ -100,10 +138,17 @@ def _section_distance(res: Mapping) -> list[str]:
     pos = sum(1 for k in a if a[k].n and b[k].n and a[k].sr > b[k].sr)
     filled = sum(1 for k in a if a[k].n and b[k].n)
     where = "OVON's full 1-30 m episodes (the standard embedded benchmark)" if res.get("dataset") else "the study's episodes"
-    return ["## Distance-stratified evaluation (pooled over seeds and splits; Δ = WSLA - Transformer)", "",
-            f"On {where}: the same checkpoints as Table 1, {_n_pooled(res)} episodes per backbone.", "",
-            distance_table("wsla", a, "transformer", b), "",
-            f"WSLA's SR is higher in {pos} of the {filled} bins with episodes (the paper: 3 of 3, with Δ growing with distance).", ""]
+    lines = ["## Distance-stratified evaluation (pooled over seeds and splits; Δ = WSLA - Transformer)", "",
+             f"On {where}: the same checkpoints as Table 1, {_n_pooled(res)} episodes per backbone.", "",
+             distance_table("wsla", a, "transformer", b), "",
+             f"WSLA's SR is higher in {pos} of the {filled} bins with episodes (the paper: 3 of 3, with Δ growing with distance).", ""]
+    p = res.get("paired")
+    if p:
+        lines += [f"Paired by episode and seed ({PAIRED_NOTE}):", "",
+                  paired_table({"WSLA - Transformer": p}, PAIRED_BIN_COLUMNS), ""]
+        lines += ["By bin: " + "; ".join(f"{k}: " + paired_verdict("WSLA", "the Transformer", v)
+                                         for k, v in p["bins"].items() if v["success"]["n"]), ""]
+    return lines
 
 
 def _n_pooled(res: Mapping) -> str:
@@ -124,7 +169,8 @@ def _section_memory(res: Mapping) -> list[str]:
         rows.append(["WSLA main run, l_test = full", fmt_number(w["full"]["avg_sr"]), fmt_number(w["full"]["avg_spl"]), "-"])
         rows.append(["WSLA main run, same weights, l_test = 1 (memory cut)", fmt_number(w["1"]["avg_sr"]), fmt_number(w["1"]["avg_spl"]), "-"])
     lines = ["## Memory matters", "",
-             f"The Transformers: the same budget ({res.get('train_steps', '?')} DAgger env steps each) and rollout "
+             f"The Transformers: the same budget ({res.get('train_steps', '?')} DAgger"
+             + (f" + {res['ppo_steps']} PPO" if res.get("ppo_steps") else "") + " env steps each) and rollout "
              f"length ({res.get('rollout_length')} steps); only the attention window differs. The WSLA rows are a "
              "main run (Table 1's budget) evaluated with its memory cut at test time.", "",
              markdown_table(["Policy", "Avg SR", "Avg SPL", "Avg SoftSPL"], rows), ""]
@@ -198,6 +244,8 @@ def _section_context(res: Mapping) -> list[str]:
             "l_test: the Transformer's attention window; for recurrent backbones the output is recomputed from a zero "
             "state over the last l_test tokens (lanav.eval.context). l_test at or above the episode cap changes nothing. "
             + _context_training_text(res), "",
+            f"Each point: SR ± one standard error (of the episodes' successes) over {res.get('episodes_per_split', '?')} "
+            f"episodes per split, seed {', '.join(str(s) for s in res.get('seeds', [])) or '?'} only.", "",
             res["table"], "", "![context scaling](context_scaling.png)", ""]
 
 
@@ -214,6 +262,14 @@ def _section_ablation(res: Mapping) -> list[str]:
             how = "not increasing at each step, unlike the paper"
         lines.append(f"Ours: {seq[0]:.1f} -> {seq[1]:.1f} -> {seq[2]:.1f} ({how}).")
         lines.append("")
+    p = res.get("paired") or {}
+    if p:
+        names = paper.WSLA_ABLATION_TITLES
+        rows = {f"{names[hi]} - {names[lo]}": v for k, v in p.items() for hi, lo in [k.split("-")]}
+        deltas = {f"{names[hi]} - {names[lo]}": paper.WSLA_ABLATION[hi] - paper.WSLA_ABLATION[lo]
+                  for k in p for hi, lo in [k.split("-")]}
+        lines += [f"Each step of the ablation, paired ({PAIRED_NOTE}); the paper's Δ is of its Avg SR:", "",
+                  paired_table(rows, PAIRED_SPLIT_COLUMNS, deltas), ""]
     return lines
 
 
@@ -278,8 +334,6 @@ def write_report(state: Mapping[str, Any], out_dir: str | Path, html: bool = Tru
 
 def markdown_to_html(text: str) -> str:
     """A minimal renderer for what the report uses: headings, tables, images, links, paragraphs."""
-    import re
-
     out = ["<html><head><meta charset='utf-8'><title>LANav study report</title><style>"
            "body{font-family:sans-serif;max-width:1100px;margin:auto} table{border-collapse:collapse}"
            "td,th{border:1px solid #bbb;padding:2px 6px;font-size:13px} img{max-width:100%}</style></head><body>"]

@@ -131,3 +131,46 @@ def bins_table(bins: Mapping[str, Summary]) -> str:
     """SR / SPL / n per distance bin of one policy."""
     return markdown_table(["Distance", "SR", "SPL", "n"],
                           [[k, fmt_number(v.sr, 2), fmt_number(v.spl, 2), str(v.n)] for k, v in bins.items()])
+
+
+def fmt_paired(d: Mapping | None, metric: str = "success") -> str:
+    """A paired difference cell: "+1.2 ± 0.8" (points ± one standard error), starred when it is more
+    than two standard errors from zero; "-" for a group without pairs."""
+    if not d or d[metric]["n"] == 0 or math.isnan(d[metric]["diff"]):
+        return "-"
+    v = d[metric]
+    return f"{v['diff']:+.1f} ± {v['se']:.1f}" + ("*" if is_clear(v) else "")
+
+
+def is_clear(v: Mapping) -> bool:
+    """More than two standard errors from zero (a paired difference ``{"diff", "se", "n"}``)."""
+    return not math.isnan(v["se"]) and abs(v["diff"]) > 2 * v["se"]
+
+
+# the columns of a paired table: (title, where in a lanav.eval.metrics.paired_by_split_and_bin result, metric)
+PAIRED_SPLIT_COLUMNS: tuple[tuple[str, tuple[str, ...], str], ...] = (
+    *((f"{SPLIT_TITLES[sp]} SR", ("splits", sp), "success") for sp in ("val_seen", "val_seen_synonyms", "val_unseen")),
+    ("all SR", ("all",), "success"), ("all SPL", ("all",), "spl"), ("all SoftSPL", ("all",), "soft_spl"))
+PAIRED_BIN_COLUMNS: tuple[tuple[str, tuple[str, ...], str], ...] = tuple(
+    (f"{name} {title}", ("bins", name), m) for name, _, _ in DISTANCE_BINS for title, m in (("SR", "success"), ("SPL", "spl")))
+
+
+def _dig(d: Mapping, path: Sequence[str]) -> Mapping | None:
+    for k in path:
+        d = d.get(k) if d else None
+    return d
+
+
+def paired_table(rows: Mapping[str, Mapping], columns: Sequence[tuple[str, Sequence[str], str]],
+                 paper_delta: Mapping[str, float | None] | None = None) -> str:
+    """One row per comparison (label -> a ``paired_by_split_and_bin`` result), a column per ``columns``
+    entry, then the pairs, the per-seed SR differences and (``paper_delta``) the paper's Δ Avg SR."""
+    header = ["A - B", *(c[0] for c in columns), "pairs", "per seed (SR)"] + (["paper Δ Avg SR"] if paper_delta else [])
+    out = []
+    for label, p in rows.items():
+        seeds = ", ".join(f"{s}: {fmt_paired(v)}" for s, v in (p.get("seeds") or {}).items())
+        cells = [label, *(fmt_paired(_dig(p, path), m) for _, path, m in columns), str(p["all"]["success"]["n"]), seeds or "-"]
+        if paper_delta:
+            cells.append(fmt_number(paper_delta.get(label), sign=True))
+        out.append(cells)
+    return markdown_table(header, out)

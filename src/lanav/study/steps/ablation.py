@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from lanav.eval.metrics import mean_std
+from lanav.eval.metrics import mean_std, paired_by_split_and_bin
 from lanav.study import evaluations as ev
 from lanav.study import training
 from lanav.study.context import StudyContext
@@ -27,4 +27,12 @@ def run(ctx: StudyContext) -> dict:
         ctx.log(f"ablation: the main WSLA runs use expand={ctx.base.model.wsla.expand}, not {E}")
     avg["learned"] = mean_std([ev.evaluate(ctx, main[n]["checkpoint"], opts, n).avg[0] for n in learned]).to_json() \
         if learned else None
-    return {"runs": runs, "avg_sr": avg}
+    # each step of the ablation, episode by episode and seed by seed (the same episodes for every variant)
+    groups = {v: {n: r for n, r in runs.items() if planned[n].variant == v} for v in ablation_variants(ctx.cfg)}
+    groups["learned"] = {n: main[n] for n in learned}
+    paired = {}
+    for hi, lo in (("uniform", "none"), ("learned", "uniform"), ("learned", "none")):
+        pairs = ev.seed_pairs(ctx, groups[hi], groups[lo], opts) if hi in groups and lo in groups else {}
+        if pairs:
+            paired[f"{hi}-{lo}"] = paired_by_split_and_bin(pairs, opts.splits)
+    return {"runs": runs, "avg_sr": avg, "paired": paired}

@@ -21,9 +21,14 @@ def run(ctx: StudyContext) -> dict:
             runs[name] = training.record(ctx, name)
             ck = runs[name]["checkpoint"]
             cks[bb][l] = [ck]
+    se: dict = {}
     curves = context_sweep(cks, ctx.cfg.context_l_test, ev.eval_options(ctx, ctx.cfg.context_episodes),
-                           ctx.paths.eval_dir, env_factory=ctx.env_factory, datasets=ctx.datasets)
-    plot_context_scaling(curves, ctx.paths.report_dir / "context_scaling.png")
-    return {"runs": runs, "curves": {bb: {str(k): {str(a): b for a, b in v.items()} for k, v in c.items()}
-                                     for bb, c in curves.items()},
-            "table": context_table(curves)}
+                           ctx.paths.eval_dir, env_factory=ctx.env_factory, datasets=ctx.datasets, se=se)
+    plot_context_scaling(curves, ctx.paths.report_dir / "context_scaling.png", se=se)
+    return {"runs": runs, "curves": _json_keys(curves), "se": _json_keys(se), "table": context_table(curves, se),
+            "episodes_per_split": ctx.cfg.context_episodes, "seeds": [s]}
+
+
+def _json_keys(d: dict) -> dict:
+    """backbone -> l_train -> l_test -> value with string keys (JSON)."""
+    return {bb: {str(k): {str(a): b for a, b in v.items()} for k, v in c.items()} for bb, c in d.items()}

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from lanav.eval.metrics import paired_delta, summarize_bins
+from lanav.eval.metrics import paired_by_split_and_bin, paired_delta, summarize_bins
 from lanav.study import evaluations as ev
 from lanav.study.context import StudyContext
 
@@ -10,13 +10,14 @@ from lanav.study.context import StudyContext
 def run(ctx: StudyContext) -> dict:
     # OVON's full 1-30 m episodes (the preset may train on shorter ones): every bin has episodes
     opts = ev.eval_options(ctx, ctx.cfg.eval_episodes, full=True)
-    groups = {}
+    groups, runs = {}, {}
     for bb in ("wsla", "transformer"):
-        names = [n for n, run in ctx.state.main_runs().items() if run["backbone"] == bb]
-        if not names:
+        runs[bb] = {n: run for n, run in ctx.state.main_runs().items() if run["backbone"] == bb}
+        if not runs[bb]:
             return {"skipped": f"no {bb} runs in the study"}
-        recs = [x for n in names for x in ev.records(ctx, n, opts)]
-        groups[bb] = summarize_bins(recs)
+        groups[bb] = summarize_bins([x for n in runs[bb] for x in ev.records(ctx, n, opts)])
+    pairs = ev.seed_pairs(ctx, runs["wsla"], runs["transformer"], opts)
     return {"bins": {bb: {k: v.to_json() for k, v in g.items()} for bb, g in groups.items()},
             "delta": paired_delta(groups["wsla"], groups["transformer"]),
+            "paired": paired_by_split_and_bin(pairs, opts.splits) if pairs else None,
             "dataset": opts.dataset_root}

@@ -9,7 +9,7 @@ from pathlib import Path
 from lanav.eval.actors import ExpertActor, RandomActor
 from lanav.eval.evaluate import EvalOptions, open_split
 from lanav.eval.loading import eval_sim_config
-from lanav.eval.metrics import VAL_SPLITS, macro_average, seed_row, summarize
+from lanav.eval.metrics import VAL_SPLITS, macro_average, paired_by_split_and_bin, seed_row, summarize
 from lanav.eval.runner import RunSettings, run_split
 from lanav.study import evaluations as ev
 from lanav.study.context import StudyContext
@@ -35,7 +35,21 @@ def run(ctx: StudyContext) -> dict:
     for bb in ctx.cfg.backbones:
         names = [n for n, run in main.items() if run["backbone"] == bb]
         rows.append(seed_row([(bb, ev.summaries(ctx, n, opts)) for n in names]).to_json())
-    return {"per_checkpoint": per, "table1": rows, "options": asdict(opts), "references": references(ctx, opts)}
+    return {"per_checkpoint": per, "table1": rows, "options": asdict(opts), "references": references(ctx, opts),
+            "paired": paired_against(ctx, main, "wsla", opts)}
+
+
+def paired_against(ctx: StudyContext, main: dict, ours: str, opts: EvalOptions) -> dict:
+    """``ours`` minus every other backbone, episode by episode and seed by seed (the same episodes and
+    evaluation seed for every checkpoint): over all episodes, per split and per distance bin."""
+    mine = {n: r for n, r in main.items() if r["backbone"] == ours}
+    out = {}
+    for bb in ctx.cfg.backbones:
+        other = {n: r for n, r in main.items() if r["backbone"] == bb}
+        pairs = ev.seed_pairs(ctx, mine, other, opts) if bb != ours else {}
+        if pairs:
+            out[bb] = paired_by_split_and_bin(pairs, opts.splits)
+    return out
 
 
 def references(ctx: StudyContext, opts: EvalOptions) -> dict:

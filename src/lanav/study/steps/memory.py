@@ -3,10 +3,8 @@ paired per-episode differences, SR split by goal in sight at the start -> "memor
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 from lanav.eval.evaluate import EvalOptions, open_split
-from lanav.eval.metrics import macro_average, paired_episodes, summarize_splits
+from lanav.eval.metrics import macro_average, paired_episodes, paired_over_seeds, summarize_splits
 from lanav.study import evaluations as ev
 from lanav.study import training
 from lanav.study.context import StudyContext
@@ -43,8 +41,7 @@ def run(ctx: StudyContext) -> dict:
         lo, hi = recs[min(recs)], recs[max(recs)]
         seeds = sorted(set(lo) & set(hi))
         per_seed = {str(s): paired_episodes(hi[s], lo[s]) for s in seeds}
-        tag = lambda rs, s: [replace(x, episode_id=f"s{s}/{x.episode_id}") for x in rs]  # noqa: E731
-        paired = paired_episodes([x for s in seeds for x in tag(hi[s], s)], [x for s in seeds for x in tag(lo[s], s)])
+        paired = paired_over_seeds({s: (hi[s], lo[s]) for s in seeds})
     if len(jobs) > len(runs):
         # WSLA trained with the preset's l, evaluated with its memory cut to 1 token (l_test = 1)
         (ck, full, label), (_, cut, _) = jobs[len(runs):]
@@ -53,6 +50,7 @@ def run(ctx: StudyContext) -> dict:
                               "full": {"avg_sr": rf.avg[0], "avg_spl": rf.avg[1]}}
     return {"runs": runs, "results": out, "rollout_length": int(ctx.base.rollout_length),
             "paired": paired, "paired_per_seed": per_seed, "train_steps": memory_steps(ctx.cfg),
+            "ppo_steps": int(ctx.cfg.ppo_steps),
             "episodes": ctx.cfg.memory_episodes}
 
 
