@@ -154,7 +154,7 @@ def test_paired_by_split_and_bin_groups_pairs_and_keeps_empty_groups():
 
 
 def test_point_se_is_the_standard_error_of_the_split_average():
-    from lanav.study.context_scaling import point_se
+    from lanav.study.context_scaling import context_se, point_se
 
     x, y = np.array([1, 0, 0, 1.0]), np.array([1, 1, 1, 0.0])
     evals = [{"val_seen": _recs(x), "val_unseen": _recs(y, "val_unseen")}]
@@ -162,6 +162,22 @@ def test_point_se_is_the_standard_error_of_the_split_average():
     assert point_se(evals) == pytest.approx(want)
     curves, se = {"wsla": {32: {8: 10.0, 64: 12.0}}}, {"wsla": {32: {8: 1.5, 64: 2.0}}}
     assert "12.0 ± 2.0" in context_table(curves, se)
+    assert context_se({"wsla": {32: {8: evals}}}) == {"wsla": {32: {8: pytest.approx(want)}}}
+
+
+def test_context_paired_is_the_longest_minus_the_shortest_l_train_per_l_test():
+    from lanav.study.context_scaling import context_paired
+
+    def ev(succ):
+        return {"val_seen": _recs(succ)}
+
+    # two seeds (checkpoints) per l_train; l_train 64 - 16 at l_test 8: seed 0 (1, 0), seed 1 (0, 1) -> 50 %
+    recs = {"wsla": {16: {8: [ev([0, 0]), ev([1, 0])]}, 32: {8: [ev([1, 1]), ev([1, 1])]},
+                     64: {8: [ev([1, 0]), ev([1, 1])]}},
+            "gru": {32: {8: [ev([1, 1])]}}}                    # one l_train: nothing to compare
+    p = context_paired(recs)
+    assert set(p) == {"wsla"} and p["wsla"]["8"]["l_train"] == [16, 64]
+    assert p["wsla"]["8"]["success"]["n"] == 4 and p["wsla"]["8"]["success"]["diff"] == pytest.approx(50.0)
 
 
 def test_paired_cells_star_what_is_two_standard_errors_away():

@@ -61,6 +61,9 @@ def test_study_smoke_on_fakes(tmp_path):
         assert paired["all"]["success"]["n"] == sum(p["success"]["n"] for p in paired["bins"].values())
     assert set(res["eval_main"]["paired"]) == {"transformer"}
     assert set(res["ablation"]["paired"]) == {"uniform-none", "learned-uniform", "learned-none"}
+    for bb in ("transformer", "wsla"):     # l_train 8 - 4 at each l_test, over every split's episodes
+        assert set(res["context"]["paired"][bb]) == {"2", "8"}
+        assert res["context"]["paired"][bb]["8"]["l_train"] == [4, 8] and res["context"]["paired"][bb]["8"]["success"]["n"] > 0
     se = res["context"]["se"]
     assert {bb: {k: set(v) for k, v in c.items()} for bb, c in se.items()} == \
         {bb: {k: set(v) for k, v in c.items()} for bb, c in res["context"]["curves"].items()}
@@ -69,6 +72,7 @@ def test_study_smoke_on_fakes(tmp_path):
     assert "Each seed alone" in report.read_text()
     assert "Paired differences, WSLA minus each backbone" in text and "WSLA - the Transformer SR over" in text
     assert "Each step of the ablation, paired" in text and "Paired by episode and seed" in text
+    assert "Longer training context, paired by episode" in text
     for title in ("Table 1", "Distance-stratified", "Memory matters", "Context length", "WSLA ablation", "Efficiency",
                   "Transfer", "paper", "Expert (OVON teacher"):
         assert title in text, title

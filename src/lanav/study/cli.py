@@ -28,14 +28,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", default=None, help="training preset for every run (default: cpu; smoke: tiny)")
     p.add_argument("--smoke", action="store_true", help="tiny budgets: every step runs in minutes, nothing learns")
     p.add_argument("--backbones", default=None, help="comma-separated backbones (default: all six)")
-    p.add_argument("--seeds", default=None, help="comma-separated seeds (default: 0,1)")
-    p.add_argument("--train-steps", type=int, default=None, help="DAgger env steps per training run")
+    p.add_argument("--seeds", default=None, help="comma-separated seeds (default: 0,1,2)")
+    p.add_argument("--train-steps", type=int, default=None, help="DAgger env steps per training run (default 150k)")
     p.add_argument("--memory-steps", type=int, default=None,
-                   help="DAgger env steps of each memory-matters run (default 600k; the other runs: --train-steps)")
+                   help="DAgger env steps of each memory-matters run (default: --train-steps, as the other runs)")
     p.add_argument("--memory-seeds", default=None, help="comma-separated seeds of the memory runs (default: the first seed)")
     p.add_argument("--memory-episodes", default=None,
                    help="evaluation episodes per split of the memory check: a number or 'all' (default: all)")
-    p.add_argument("--ppo-steps", type=int, default=None, help="PPO env steps per training run after DAgger")
+    p.add_argument("--ppo-steps", type=int, default=None, help="PPO env steps per training run after DAgger (default 300k; 0: DAgger only)")
     p.add_argument("--episodes", type=int, default=None, help="evaluation episodes per split")
     p.add_argument("--steps", default=None, help=f"comma-separated steps to run (default all: {','.join(STEPS)})")
     p.add_argument("--jobs", type=int, default=None, help="training runs / evaluations in parallel processes (default 2)")

@@ -14,6 +14,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from lanav.eval.evaluate import EvalOptions, evaluate_checkpoint
+from lanav.eval.metrics import paired_over_seeds
 from lanav.eval.runner import default_env_factory
 from lanav.study.figures import save_figure
 from lanav.study.tables import fmt_number, markdown_table
@@ -21,22 +22,18 @@ from lanav.study.tables import fmt_number, markdown_table
 
 def context_sweep(checkpoints: Mapping[str, Mapping[int, Sequence[str | Path]]], l_tests: Sequence[int],
                   options: EvalOptions, out_dir: str | Path | None, env_factory: Callable[..., Any] = default_env_factory,
-                  datasets: dict | None = None, se: dict | None = None) -> dict[str, dict[int, dict[int, float]]]:
+                  datasets: dict | None = None, records: dict | None = None) -> dict[str, dict[int, dict[int, float]]]:
     """backbone -> l_train -> [checkpoints]  ==>  backbone -> l_train -> l_test -> SR (split-average, seed-mean).
 
-    ``se``: a dict to fill with the same shape of standard errors of each point (percent points: the
-    split-average of per-episode successes over every checkpoint's episodes, ``point_se``)."""
+    ``records``: a dict to fill with backbone -> l_train -> l_test -> [each checkpoint's split -> episode
+    records] (for ``context_se`` and ``context_paired``)."""
     out: dict[str, dict[int, dict[int, float]]] = {}
     for bb, by_l in checkpoints.items():
         out[bb] = {}
-        if se is not None:
-            se[bb] = {}
         for l_train, cks in by_l.items():
             if not cks:
                 raise ValueError(f"context sweep: no checkpoint for {bb} with l_train={l_train}")
             out[bb][int(l_train)] = {}
-            if se is not None:
-                se[bb][int(l_train)] = {}
             for l_test in l_tests:
                 srs, evals = [], []
                 for ck in cks:
@@ -47,8 +44,8 @@ def context_sweep(checkpoints: Mapping[str, Mapping[int, Sequence[str | Path]]],
                     srs.append(float(np.mean([s.sr for s in res.summaries.values()])))
                     evals.append(res.records)
                 out[bb][int(l_train)][int(l_test)] = float(np.mean(srs))
-                if se is not None:
-                    se[bb][int(l_train)][int(l_test)] = point_se(evals)
+                if records is not None:
+                    records.setdefault(bb, {}).setdefault(int(l_train), {})[int(l_test)] = evals
     return out
 
 
@@ -61,6 +58,28 @@ def point_se(evals: Sequence[Mapping[str, Sequence[Any]]]) -> float:
             x = np.array([r.success for r in rs], np.float64)
             terms.append(x.var(ddof=1) / len(x) if len(x) > 1 else np.nan)
     return float(100.0 * np.sqrt(np.sum(terms)) / len(terms)) if terms else float("nan")
+
+
+def context_se(records: Mapping[str, Mapping[int, Mapping[int, Sequence]]]) -> dict[str, dict[int, dict[int, float]]]:
+    """The standard error of every point of a sweep (``context_sweep``'s ``records``; ``point_se``)."""
+    return {bb: {lt: {l: point_se(ev) for l, ev in c.items()} for lt, c in by.items()} for bb, by in records.items()}
+
+
+def context_paired(records: Mapping[str, Mapping[int, Mapping[int, Sequence]]]) -> dict[str, dict[str, dict]]:
+    """Per backbone, the longest l_train minus the shortest at every l_test, episode by episode (the
+    sweep runs the same episodes for every point; the i-th checkpoint of each l_train shares a seed):
+    backbone -> str(l_test) -> ``paired_over_seeds`` over every split's episodes, with "l_train" = [lo, hi]."""
+    out: dict[str, dict[str, dict]] = {}
+    for bb, by in records.items():
+        if len(by) < 2:
+            continue
+        lo, hi = min(by), max(by)
+        out[bb] = {}
+        for lt in sorted(set(by[lo]) & set(by[hi])):
+            pairs = {i: ([x for rs in a.values() for x in rs], [x for rs in b.values() for x in rs])
+                     for i, (a, b) in enumerate(zip(by[hi][lt], by[lo][lt]))}
+            out[bb][str(lt)] = {**paired_over_seeds(pairs), "l_train": [lo, hi]}
+    return out
 
 
 def context_table(curves: Mapping[str, Mapping[int, Mapping[int, float]]],

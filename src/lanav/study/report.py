@@ -18,7 +18,7 @@ from lanav.eval.metrics import VAL_SPLITS, mean_std_from_json, seed_row_from_jso
 from lanav.sim.episodes import EpisodeRules
 from lanav.study import paper_numbers as paper
 from lanav.study.tables import (PAIRED_BIN_COLUMNS, PAIRED_SPLIT_COLUMNS, ablation_table, distance_table, fmt_number,
-                                hssd_table, is_clear, markdown_table, paired_table, table1)
+                                fmt_paired, hssd_table, is_clear, markdown_table, paired_table, table1)
 
 
 def _section_setup(state: Mapping, elapsed: float | None) -> list[str]:
@@ -101,8 +101,8 @@ def _paper_avg_delta(b: str, a: str = "wsla") -> float | None:
 
 
 PAIRED_NOTE = ("points ± one standard error of the mean paired difference, pooled over seeds, each seed's checkpoints on "
-               "the same episodes; * = more than two standard errors from zero. The standard error counts episodes; "
-               "the per-seed column shows whether the seeds agree")
+               "the same episodes; * = more than two standard errors from zero. The standard error counts episodes")
+SEEDS_NOTE = "; the per-seed column says whether the seeds agree"
 
 
 def _paired_main(paired: Mapping) -> list[str]:
@@ -111,7 +111,7 @@ def _paired_main(paired: Mapping) -> list[str]:
         return []
     rows = {f"WSLA - {paper.TITLES.get(b, b)}": v for b, v in paired.items()}
     deltas = {f"WSLA - {paper.TITLES.get(b, b)}": _paper_avg_delta(b) for b in paired}
-    lines = [f"Paired differences, WSLA minus each backbone ({PAIRED_NOTE}):", "",
+    lines = [f"Paired differences, WSLA minus each backbone ({PAIRED_NOTE}{SEEDS_NOTE}):", "",
              paired_table(rows, PAIRED_SPLIT_COLUMNS, deltas), ""]
     if "transformer" in paired:
         lines += [paired_verdict("WSLA", "the Transformer", paired["transformer"]["all"], _paper_avg_delta("transformer")), ""]
@@ -144,7 +144,7 @@ def _section_distance(res: Mapping) -> list[str]:
              f"WSLA's SR is higher in {pos} of the {filled} bins with episodes (the paper: 3 of 3, with Δ growing with distance).", ""]
     p = res.get("paired")
     if p:
-        lines += [f"Paired by episode and seed ({PAIRED_NOTE}):", "",
+        lines += [f"Paired by episode and seed ({PAIRED_NOTE}{SEEDS_NOTE}):", "",
                   paired_table({"WSLA - Transformer": p}, PAIRED_BIN_COLUMNS), ""]
         lines += ["By bin: " + "; ".join(f"{k}: " + paired_verdict("WSLA", "the Transformer", v)
                                          for k, v in p["bins"].items() if v["success"]["n"]), ""]
@@ -246,7 +246,22 @@ def _section_context(res: Mapping) -> list[str]:
             + _context_training_text(res), "",
             f"Each point: SR ± one standard error (of the episodes' successes) over {res.get('episodes_per_split', '?')} "
             f"episodes per split, seed {', '.join(str(s) for s in res.get('seeds', [])) or '?'} only.", "",
-            res["table"], "", "![context scaling](context_scaling.png)", ""]
+            res["table"], "", "![context scaling](context_scaling.png)", ""] + _context_paired(res.get("paired") or {})
+
+
+def _context_paired(paired: Mapping) -> list[str]:
+    """The longest l_train minus the shortest, at each l_test, per backbone (the paper: LA gains with
+    l_train, the Transformer does not)."""
+    if not paired:
+        return []
+    l_tests = sorted({int(k) for p in paired.values() for k in p})
+    rows = []
+    for bb, p in paired.items():
+        lo, hi = next(iter(p.values()))["l_train"]
+        rows.append([f"{paper.TITLES.get(bb, bb)}: l_train {hi} - {lo}"]
+                    + [fmt_paired(p.get(str(lt))) for lt in l_tests] + [str(next(iter(p.values()))["success"]["n"])])
+    return [f"Longer training context, paired by episode at each l_test ({PAIRED_NOTE}):", "",
+            markdown_table(["A - B (SR)", *(f"l_test={lt}" for lt in l_tests), "pairs"], rows), ""]
 
 
 def _section_ablation(res: Mapping) -> list[str]:
@@ -268,7 +283,7 @@ def _section_ablation(res: Mapping) -> list[str]:
         rows = {f"{names[hi]} - {names[lo]}": v for k, v in p.items() for hi, lo in [k.split("-")]}
         deltas = {f"{names[hi]} - {names[lo]}": paper.WSLA_ABLATION[hi] - paper.WSLA_ABLATION[lo]
                   for k in p for hi, lo in [k.split("-")]}
-        lines += [f"Each step of the ablation, paired ({PAIRED_NOTE}); the paper's Δ is of its Avg SR:", "",
+        lines += [f"Each step of the ablation, paired ({PAIRED_NOTE}{SEEDS_NOTE}); the paper's Δ is of its Avg SR:", "",
                   paired_table(rows, PAIRED_SPLIT_COLUMNS, deltas), ""]
     return lines
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from lanav.study import evaluations as ev
 from lanav.study import training
 from lanav.study.context import StudyContext
-from lanav.study.context_scaling import context_sweep, context_table, plot_context_scaling
+from lanav.study.context_scaling import context_paired, context_se, context_sweep, context_table, plot_context_scaling
 from lanav.study.plan import runs_of
 
 
@@ -21,11 +21,13 @@ def run(ctx: StudyContext) -> dict:
             runs[name] = training.record(ctx, name)
             ck = runs[name]["checkpoint"]
             cks[bb][l] = [ck]
-    se: dict = {}
+    recs: dict = {}
     curves = context_sweep(cks, ctx.cfg.context_l_test, ev.eval_options(ctx, ctx.cfg.context_episodes),
-                           ctx.paths.eval_dir, env_factory=ctx.env_factory, datasets=ctx.datasets, se=se)
+                           ctx.paths.eval_dir, env_factory=ctx.env_factory, datasets=ctx.datasets, records=recs)
+    se = context_se(recs)
     plot_context_scaling(curves, ctx.paths.report_dir / "context_scaling.png", se=se)
     return {"runs": runs, "curves": _json_keys(curves), "se": _json_keys(se), "table": context_table(curves, se),
+            "paired": context_paired(recs),
             "episodes_per_split": ctx.cfg.context_episodes, "seeds": [s]}
 
 
