@@ -125,8 +125,8 @@ def test_parallel_training_and_evaluation_match_serial(tmp_path):
 
     from lanav.eval.checkpoint import load_checkpoint
 
-    base = StudyConfig(preset="tiny", backbones=("gru", "wsla"), seeds=(0,), train_steps=16, eval_episodes=2,
-                       eval_num_envs=2, eval_max_steps=10, steps=("train_main", "eval_main"), progress=False,
+    base = StudyConfig(preset="tiny", backbones=("gru", "wsla"), seeds=(0,), train_steps=16, ppo_steps=0,
+                       eval_episodes=2, eval_num_envs=2, eval_max_steps=10, steps=("train_main", "eval_main"), progress=False,
                        html=False)
     res = {}
     for jobs in (1, 2):
