@@ -112,7 +112,7 @@ def plot_context_scaling(curves: Mapping[str, Mapping[int, Mapping[int, float]]]
             e = (se or {}).get(bb, {}).get(l_train)
             ax.errorbar(xs, [c[x] for x in xs], yerr=[e[x] for x in xs] if e else None, marker="o", ms=3, capsize=2,
                         label=f"l_train={l_train}")
-            ax.set_xscale("log")
+        ax.set_xscale("log")
         ax.set_title(TITLES.get(bb, bb))
         ax.set_xlabel("l_test")
         ax.grid(alpha=0.3)

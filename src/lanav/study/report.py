@@ -214,7 +214,7 @@ def memory_verdict(paired: Mapping, l_lo, l_hi) -> str:
     parts, clear = [], {}
     for m, title in names.items():
         d = paired[m]
-        clear[m] = d["diff"] > 2 * d["se"]
+        clear[m] = d["diff"] > 0 and is_clear(d)
         parts.append(f"{title} {d['diff']:+.1f} ± {d['se']:.1f}")
     n = paired["success"]["n"]
     if clear["success"]:

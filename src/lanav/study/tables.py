@@ -11,7 +11,7 @@ import math
 from typing import Mapping, Sequence
 
 from lanav.study import paper_numbers as paper
-from lanav.eval.metrics import DISTANCE_BINS, SPLIT_TITLES, MeanStd, SeedRow, Summary
+from lanav.eval.metrics import DISTANCE_BINS, SPLIT_TITLES, VAL_SPLITS, MeanStd, SeedRow, Summary
 
 
 def fmt_number(v: float | None, digits: int = 1, sign: bool = False) -> str:
@@ -149,7 +149,7 @@ def is_clear(v: Mapping) -> bool:
 
 # the columns of a paired table: (title, where in a lanav.eval.metrics.paired_by_split_and_bin result, metric)
 PAIRED_SPLIT_COLUMNS: tuple[tuple[str, tuple[str, ...], str], ...] = (
-    *((f"{SPLIT_TITLES[sp]} SR", ("splits", sp), "success") for sp in ("val_seen", "val_seen_synonyms", "val_unseen")),
+    *((f"{SPLIT_TITLES[sp]} SR", ("splits", sp), "success") for sp in VAL_SPLITS),
     ("all SR", ("all",), "success"), ("all SPL", ("all",), "spl"), ("all SoftSPL", ("all",), "soft_spl"))
 PAIRED_BIN_COLUMNS: tuple[tuple[str, tuple[str, ...], str], ...] = tuple(
     (f"{name} {title}", ("bins", name), m) for name, _, _ in DISTANCE_BINS for title, m in (("SR", "success"), ("SPL", "spl")))
