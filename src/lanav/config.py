@@ -237,11 +237,13 @@ class DaggerConfig:
 class RewardConfig:
     """Reward options (reference: habitat-lab / OVON)."""
 
-    kind: Literal["ovon_finetune", "distance"] = "ovon_finetune"
+    # "distance": + coef * (d_{t-1} - d_t) each step; "progress": + coef * max(0, closest so far - d_t) (pays
+    # only for a new closest distance, never charges moving away: PoliFormer / SPOC); "ovon_finetune": no shaping
+    kind: Literal["ovon_finetune", "distance", "progress"] = "ovon_finetune"
     slack: float = -1e-3                     # per step
     success: float = 5.0                     # OVON fine-tune: 5.0; RL from scratch: 2.5
     collision: float = -0.003                # OVON fine-tune: -0.003 per collision
-    distance_coef: float = 1.0               # "distance": reward += coef * (d_{t-1} - d_t)
+    distance_coef: float = 1.0               # the shaping's coefficient ("distance", "progress")
 
 
 @dataclass

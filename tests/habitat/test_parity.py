@@ -27,6 +27,9 @@ N_EPISODES = 50
 MAX_STEPS = 30
 SIM = SimConfig(width=24, height=24, max_steps=24, allow_sliding=True)   # a few episodes hit the step limit
 REWARD = RewardConfig(slack_reward=-1e-3, distance_reward_scale=1.0, success_reward=2.5, collision_reward=-0.003)
+# the "progress" shaping (pays only for a new closest distance): checked on one split
+REWARD_BEST = RewardConfig(slack_reward=-1e-3, distance_reward_scale=1.0, success_reward=2.5, collision_reward=-0.003,
+                           shaping="best")
 
 
 @pytest.fixture(scope="module")
@@ -34,10 +37,10 @@ def root(tmp_path_factory):
     return make_dataset(tmp_path_factory.mktemp("hab_ds") / "ds")
 
 
-def _ours(ds, seed):
+def _ours(ds, seed, reward=REWARD):
     """Run the embedded vector env: even envs follow the oracle, odd ones act at random then stop."""
     n = len(ds.episodes)
-    env = OVONVectorEnv(ds, num_envs=n, config=SIM, shuffle=False, episodes_per_env="all", reward=REWARD)
+    env = OVONVectorEnv(ds, num_envs=n, config=SIM, shuffle=False, episodes_per_env="all", reward=reward)
     obs, _ = env.reset()
     rng = np.random.default_rng(seed)
     stop_at = rng.integers(3, MAX_STEPS, size=n)
@@ -68,15 +71,16 @@ def _ours(ds, seed):
     return actions, frames, rewards, finals
 
 
-@pytest.mark.parametrize("split", SPLITS)
-def test_habitat_env_matches_embedded_env(root, split):
+@pytest.mark.parametrize("split, reward", [(s, REWARD) for s in SPLITS] + [(SPLITS[0], REWARD_BEST)],
+                         ids=list(SPLITS) + [f"{SPLITS[0]}-best-shaping"])
+def test_habitat_env_matches_embedded_env(root, split, reward):
     ds = EpisodeDataset(root, split)
     assert len(ds.episodes) >= N_EPISODES, f"{split}: only {len(ds.episodes)} episodes generated"
     ds.episodes = ds.episodes[:N_EPISODES]
-    actions, frames, rewards, finals = _ours(ds, seed=SPLITS.index(split))
+    actions, frames, rewards, finals = _ours(ds, seed=SPLITS.index(split), reward=reward)
     cfg = task_config(SIM, data_path=str(root / "{split}" / "{split}.json.gz"), split=split,
                       scenes_dir=str(root / "scenes"))
-    env = LANavHabitatEnv(cfg, reward=REWARD)
+    env = LANavHabitatEnv(cfg, reward=reward)
     try:
         hab_eps = env.habitat_env.episodes
         assert [e.episode_id for e in hab_eps[:N_EPISODES]] == [e.episode_id for e in ds.episodes]

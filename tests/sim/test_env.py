@@ -171,7 +171,43 @@ def test_reward_options_from_trainer_style_config():
     r = reward_config_from(opts)
     assert r.success_reward == 5.0 and r.collision_reward == -0.003 and r.distance_reward_scale == 0.0
     opts.kind = "distance"
-    assert reward_config_from(opts).distance_reward_scale == 1.0
+    r = reward_config_from(opts)
+    assert r.distance_reward_scale == 1.0 and r.shaping == "delta" and not r.best_only
+    opts.kind = "progress"
+    r = reward_config_from(opts)
+    assert r.distance_reward_scale == 1.0 and r.shaping == "best" and r.best_only
+    opts.kind = "closer"
+    with pytest.raises(ValueError, match="'distance', 'progress', 'ovon_finetune'.*'closer'"):
+        reward_config_from(opts)
+
+
+def test_progress_reward_pays_only_for_a_new_closest_distance():
+    """The "best" shaping in the env: along one episode the shaped part of the rewards sums to d0 - (closest
+    distance reached), every step's shaping is >= 0, and moving away costs only the slack; the "delta" shaping
+    on the same actions sums to d0 - d_final and is negative on steps that move away."""
+    ds = corridor_dataset(goal_z=0.5, starts=((0.6, 5.5),), n_episodes=1)
+    acts = [MOVE_FORWARD] * 4 + [TURN_LEFT] * 6 + [MOVE_FORWARD] * 3 + [TURN_LEFT] * 6 + [MOVE_FORWARD] * 6
+    out = {}
+    for shaping in ("best", "delta"):
+        rc = RewardConfig(slack_reward=-1e-3, distance_reward_scale=1.0, success_reward=2.5, shaping=shaping)
+        env = OVONVectorEnv(ds, 1, CFG, seed=0, shuffle=False, reward=rc)
+        env.reset()
+        d, rs = [float(env.d[0])], []
+        for a in acts:
+            _, r, term, trunc, _ = env.step(np.array([a]))
+            assert not (term[0] or trunc[0])
+            rs.append(float(r[0]) + 1e-3)          # the shaped part (no collisions, no success)
+            d.append(float(env.d[0]))
+        out[shaping] = (np.asarray(d), np.asarray(rs))
+    d, best = out["best"]
+    assert np.array_equal(d, out["delta"][0])                      # same physics, only the reward differs
+    assert (best >= -1e-6).all() and best.sum() == pytest.approx(d[0] - d.min(), abs=1e-4)
+    np.testing.assert_allclose(best, np.maximum(0.0, np.minimum.accumulate(d)[:-1] - d[1:]), atol=1e-6)
+    away, back = np.diff(d) > 1e-9, (np.diff(d) < -1e-9) & (d[1:] > np.minimum.accumulate(d)[:-1])
+    assert away.any() and back.any()            # it went away, came back (unpaid), then beat its best (paid)
+    assert np.abs(best[away | back]).max() < 1e-6 and best[-1] > 0.2
+    delta = out["delta"][1]
+    assert delta.sum() == pytest.approx(d[0] - d[-1], abs=1e-4) and (delta[away] < 0).all()
 
 
 def test_view_writes_frames_and_maps(tmp_path):
@@ -188,7 +224,8 @@ def test_view_writes_frames_and_maps(tmp_path):
     assert np.asarray(Image.open(tmp_path / "val_seen_0_map.png")).ndim == 3
 
 
-@pytest.mark.parametrize("sliding, reward", [(True, None), (False, RewardConfig.ovon_finetune())])
+@pytest.mark.parametrize("sliding, reward", [(True, None), (False, RewardConfig.ovon_finetune()),
+                                             (True, RewardConfig(distance_reward_scale=0.7, shaping="best"))])
 def test_one_call_step_matches_the_numpy_reference(sliding, reward):
     """The step kernel (physics, distance, metrics and reward of all envs in one numba call) gives
     bit-identical results to the reference functions: step_agents_flat, geodesic.sample_field,
@@ -207,7 +244,7 @@ def test_one_call_step_matches_the_numpy_reference(sliding, reward):
         a = _actions(rng, N)
         running = env.active & ~env.needs_reset
         x, z, hd, tl = env.x.copy(), env.z.copy(), env.heading.copy(), env.tilt.copy()
-        d, L = env.d.copy(), env.path_length.copy()
+        d, L, best = env.d.copy(), env.path_length.copy(), env.best.copy()
         coll, steps = env.collisions.copy(), env.num_steps.copy()
         col, moved = np.zeros(N, np.bool_), np.zeros(N)
         at = env.atlas
@@ -219,7 +256,8 @@ def test_one_call_step_matches_the_numpy_reference(sliding, reward):
         for i in np.flatnonzero(running):
             d_new[i] = geodesic.sample_field(homes[i], fields[i], (x[i], z[i]))
         stop = (a == STOP) & running
-        r_ref, s_ref = update_batch(d, d_new, moved, col, stop, running, L, coll, steps, cfg.success_distance, rc)
+        r_ref, s_ref = update_batch(d, d_new, moved, col, stop, running, L, coll, steps, cfg.success_distance, rc,
+                                    best=best)
         d0 = env.d0.copy()
         _, r, term, trunc, info = env.step(a)
         assert r.dtype == np.float32 and np.array_equal(r, r_ref) and np.array_equal(np.signbit(r), np.signbit(r_ref))
@@ -234,7 +272,7 @@ def test_one_call_step_matches_the_numpy_reference(sliding, reward):
             assert info[k].dtype == np.float64 and np.array_equal(info[k], np.where(final, v, 0.0)), k
         keep = running & ~final                    # (ended envs were reset to their next episode)
         for name, v in (("x", x), ("z", z), ("heading", hd), ("tilt", tl), ("d", d_new), ("path_length", L),
-                        ("collisions", coll), ("num_steps", steps)):
+                        ("collisions", coll), ("num_steps", steps), ("best", best)):
             assert np.array_equal(getattr(env, name)[keep], v[keep]), name
         finals += int(final.sum())
     assert finals >= 5

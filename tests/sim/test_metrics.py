@@ -63,6 +63,41 @@ def test_update_batch_matches_scalar_metrics():
         assert ns[i] == scal[i].num_steps
 
 
+@pytest.mark.parametrize("shaping", ["delta", "best"])
+def test_update_batch_matches_scalar_metrics_with_either_shaping(shaping):
+    """update_batch (with ``best``) and EpisodeMetrics.step agree step by step for both shapings, and the "best"
+    shaping is max(0, closest so far - d) (module doc), never negative."""
+    rng = np.random.default_rng(2)
+    N, T = 6, 50
+    cfg = RewardConfig(slack_reward=-0.01, distance_reward_scale=0.7, success_reward=2.5, collision_reward=-0.05,
+                       shaping=shaping)
+    d0 = rng.uniform(1, 5, N)
+    scal = [EpisodeMetrics.start(v) for v in d0]
+    d, best = d0.copy(), d0.copy()
+    pl, col, ns = np.zeros(N), np.zeros(N, np.int64), np.zeros(N, np.int64)
+    for _ in range(T):
+        moved, collided = rng.choice([0.0, 0.25], N), np.zeros(N, bool)
+        dn = np.maximum(0.3, d + rng.normal(0, 0.3, N))
+        stop, active = np.zeros(N, bool), rng.random(N) < 0.8
+        best_before = best.copy()
+        r, _ = update_batch(d.copy(), dn, moved, collided, stop, active, pl, col, ns, 0.25, cfg, best=best)
+        for i in range(N):
+            if active[i]:
+                assert r[i] == pytest.approx(scal[i].step(moved[i], False, dn[i], False, 0.25, cfg), abs=1e-6)
+                ref = best_before[i] if shaping == "best" else d[i]
+                shaped = ref - dn[i] if shaping == "delta" else max(0.0, ref - dn[i])
+                assert r[i] == pytest.approx(-0.01 + 0.7 * shaped, abs=1e-6)
+                assert best[i] == min(best_before[i], dn[i]) == scal[i].best_distance
+                d[i] = dn[i]
+            else:
+                assert r[i] == 0.0 and best[i] == best_before[i]
+    with pytest.raises(ValueError, match="best shaping needs best"):
+        update_batch(d, d, pl, col.astype(bool), col.astype(bool), col >= 0, pl, col, ns, 0.25,
+                     RewardConfig(shaping="best"))
+    with pytest.raises(ValueError, match=r"shaping must be one of \('delta', 'best'\), got 'closest'"):
+        RewardConfig(shaping="closest")
+
+
 def test_reward_presets():
     r = RewardConfig()
     assert (r.slack_reward, r.success_reward, r.distance_reward_scale, r.collision_reward) == (-1e-3, 2.5, 1.0, 0.0)

@@ -8,9 +8,10 @@ run it in workers):
   ``clip_objectgoal``) plus ``goal`` (the episode's ``object_category``, str) and ``prev_action``
   (int, -1 at an episode start);
 * reward: :class:`lanav.sim.metrics.RewardConfig`'s formula on habitat's measures, term for term
-  as the embedded vector env computes it: ``slack + collision * collided + distance_scale * (d_prev -
-  d) + success_reward * success`` with ``d`` habitat's ``distance_to_goal`` and ``success`` its
-  ``success``;
+  as the embedded vector env computes it (the same scalar kernel, ``reward_one``): ``slack + collision *
+  collided + distance_scale * shaping + success_reward * success`` with ``d`` habitat's
+  ``distance_to_goal``, ``success`` its ``success`` and ``shaping`` = ``d_prev - d`` or, with the "best"
+  shaping, ``max(0, closest so far - d)``;
 * ``done``: habitat's ``episode_over`` (stop called, or ``max_episode_steps`` actions); ``info``
   then holds the episode's metrics under LANav's names (success, spl, soft_spl, distance_to_goal
   from habitat's measures; collisions, num_steps, path_length, geodesic_distance = d0 counted here;
@@ -33,7 +34,7 @@ import numpy as np
 from lanav.habitat.episodes import to_lanav
 from lanav.habitat.sim import EmbeddedSimulator
 from lanav.sim.experts import make_expert
-from lanav.sim.metrics import RewardConfig
+from lanav.sim.metrics import RewardConfig, reward_one
 
 EXPERT_KINDS = ("teacher", "oracle")
 
@@ -49,6 +50,7 @@ class LANavHabitatEnv(habitat.RLEnv):
 
     def _new_episode(self) -> None:
         self._prev_d = math.inf
+        self._best = math.inf
         self._d0 = math.inf
         self._steps = 0
         self._collisions = 0
@@ -73,7 +75,7 @@ class LANavHabitatEnv(habitat.RLEnv):
     def reset(self, **kwargs):
         obs = self._env.reset()
         self._new_episode()
-        self._d0 = self._prev_d = float(self._env.get_metrics()["distance_to_goal"])
+        self._d0 = self._prev_d = self._best = float(self._env.get_metrics()["distance_to_goal"])
         self._pos = np.asarray(self._env.sim.get_agent_state().position, np.float64)
         return self._lanav_obs(obs, -1)
 
@@ -99,10 +101,11 @@ class LANavHabitatEnv(habitat.RLEnv):
         m = self._env.get_metrics()
         d, success = float(m["distance_to_goal"]), float(m["success"])
         rc = self.reward_config
-        shaping = self._prev_d - d if (math.isfinite(self._prev_d) and math.isfinite(d)) else 0.0
+        ref = self._best if rc.best_only else self._prev_d      # the shaping's reference (lanav.sim.metrics)
         self._prev_d = d
-        return float(np.float32(rc.slack_reward + rc.collision_reward * (1.0 if collided else 0.0)
-                                + rc.distance_reward_scale * shaping + rc.success_reward * success))
+        self._best = min(self._best, d)
+        return float(np.float32(reward_one(ref, d, collided, success, rc.slack_reward, rc.collision_reward,
+                                           rc.distance_reward_scale, rc.success_reward, rc.best_only)))
 
     def get_done(self, observations) -> bool:
         return bool(self._env.episode_over)

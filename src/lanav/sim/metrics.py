@@ -13,10 +13,18 @@
 * SoftSPL = ``max(0, 1 - d / d0) * d0 / max(d0, L)``.
 * Collisions: the number of steps whose move was blocked; NumSteps: actions taken (stop included).
 
-Reward per step (habitat-baselines' ``RLEnv`` form): ``slack + distance_scale * (d_prev - d) +
-success_reward * S + collision_reward * collided``. :class:`RewardConfig` defaults are OVON's RL
-from scratch (slack -1e-3, distance reduction, success 2.5); :meth:`RewardConfig.ovon_finetune`
-gives its RL fine-tuning reward (no shaping, collision -0.003, success 5.0).
+Reward per step (habitat-baselines' ``RLEnv`` form): ``slack + distance_scale * shaping +
+success_reward * S + collision_reward * collided``, with ``RewardConfig.shaping``:
+
+* ``"delta"``: ``shaping = d_prev - d`` (habitat-lab / OVON from scratch: moving away from the goal costs
+  what moving towards it pays);
+* ``"best"``: ``shaping = max(0, b_prev - d)``, ``b`` the closest distance reached so far in the episode
+  (``b = d0`` at reset, then ``b = min(b, d)``): pays only for beating the best so far and never
+  charges for moving away (PoliFormer / SPOC's shaping), so searching away from a goal that is out of
+  sight costs nothing but the slack.
+
+:class:`RewardConfig` defaults are OVON's RL from scratch (slack -1e-3, distance reduction, success 2.5);
+:meth:`RewardConfig.ovon_finetune` gives its RL fine-tuning reward (no shaping, collision -0.003, success 5.0).
 """
 
 from __future__ import annotations
@@ -29,6 +37,8 @@ import numpy as np
 
 from lanav.sim.types import Episode
 
+SHAPINGS = ("delta", "best")
+
 
 @dataclass(frozen=True)
 class RewardConfig:
@@ -38,6 +48,15 @@ class RewardConfig:
     distance_reward_scale: float = 1.0
     success_reward: float = 2.5
     collision_reward: float = 0.0
+    shaping: str = "delta"                   # "delta": d_prev - d; "best": max(0, best so far - d) (module doc)
+
+    def __post_init__(self) -> None:
+        if self.shaping not in SHAPINGS:
+            raise ValueError(f"RewardConfig.shaping must be one of {SHAPINGS}, got {self.shaping!r}")
+
+    @property
+    def best_only(self) -> bool:
+        return self.shaping == "best"
 
     @classmethod
     def rl_from_scratch(cls) -> "RewardConfig":
@@ -89,26 +108,26 @@ class EpisodeMetrics:
     num_steps: int = 0
     success: float = 0.0
     stopped: bool = False
+    best_distance: float = math.inf          # the closest distance so far (the "best" shaping's reference)
 
     @classmethod
     def start(cls, d0: float) -> "EpisodeMetrics":
-        return cls(d0=float(d0), distance_to_goal=float(d0))
+        return cls(d0=float(d0), distance_to_goal=float(d0), best_distance=float(d0))
 
     def step(self, moved: float, collided: bool, distance: float, stop_called: bool, success_distance: float,
              reward: RewardConfig = RewardConfig()) -> float:
         """Account one action; returns its reward."""
-        prev = self.distance_to_goal
+        ref = self.best_distance if reward.best_only else self.distance_to_goal
         self.num_steps += 1
         self.path_length += float(moved)
         self.collisions += int(bool(collided))
         self.distance_to_goal = float(distance)
+        self.best_distance = min(self.best_distance, float(distance))
         self.stopped = bool(stop_called)
         self.success = float(stop_called and distance < success_distance)
-        r = reward.slack_reward + reward.collision_reward * float(bool(collided))
-        if math.isfinite(prev) and math.isfinite(distance):
-            r += reward.distance_reward_scale * (prev - distance)
-        r += reward.success_reward * self.success
-        return float(r)
+        return float(reward_one(ref, float(distance), bool(collided), self.success, reward.slack_reward,
+                                reward.collision_reward, reward.distance_reward_scale, reward.success_reward,
+                                reward.best_only))
 
     @property
     def spl(self) -> float:
@@ -126,17 +145,26 @@ class EpisodeMetrics:
 
 def update_batch(d_prev: np.ndarray, d: np.ndarray, moved: np.ndarray, collided: np.ndarray, stop_called: np.ndarray,
                  active: np.ndarray, path_length: np.ndarray, collisions: np.ndarray, num_steps: np.ndarray,
-                 success_distance: float, reward: RewardConfig) -> tuple[np.ndarray, np.ndarray]:
+                 success_distance: float, reward: RewardConfig, best: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
     """Vectorised :meth:`EpisodeMetrics.step` over N envs (arrays [N], updated in place where
-    ``active``). Returns (reward float32 [N] (0 where inactive), success float64 [N])."""
+    ``active``; ``best`` [N], the closest distance so far, is needed by the "best" shaping and then
+    updated too). Returns (reward float32 [N] (0 where inactive), success float64 [N])."""
+    if reward.best_only and best is None:
+        raise ValueError("update_batch: the best shaping needs best [N] (the closest distance so far), got None")
+    ref = best.copy() if reward.best_only else d_prev
+    if best is not None:
+        np.minimum(best, np.where(active, d, best), out=best)
     act = active.astype(np.float64)
     num_steps += active
     path_length += np.where(active, moved, 0.0)
     collisions += active & collided
     success = (stop_called & (d < success_distance) & active).astype(np.float64)
-    finite = np.isfinite(d_prev) & np.isfinite(d)
+    finite = np.isfinite(ref) & np.isfinite(d)
     with np.errstate(invalid="ignore"):
-        shaping = np.where(finite, d_prev - d, 0.0)
+        shaping = np.where(finite, ref - d, 0.0)
+    if reward.best_only:
+        shaping = np.maximum(shaping, 0.0)
     r = (reward.slack_reward + reward.collision_reward * collided + reward.distance_reward_scale * shaping
          + reward.success_reward * success) * act
     return r.astype(np.float32), success
@@ -165,9 +193,12 @@ def soft_spl_batch(d: np.ndarray, d0: np.ndarray, path_length: np.ndarray) -> np
 # with these. Each repeats its numpy counterpart's float operations in the same order (no fastmath,
 # so no contraction into FMAs), so both give bit-identical results.
 @nb.njit(cache=True)
-def reward_one(d_prev, d, collided, success, slack, collision, distance_scale, success_reward):
-    """The reward of one running env's step (as :func:`update_batch`, before the float32 cast)."""
-    shaping = d_prev - d if (math.isfinite(d_prev) and math.isfinite(d)) else 0.0
+def reward_one(ref, d, collided, success, slack, collision, distance_scale, success_reward, best_only):
+    """The reward of one running env's step (as :func:`update_batch`, before the float32 cast): ``ref`` is
+    the previous distance ("delta" shaping) or the closest so far (``best_only``: the "best" shaping)."""
+    shaping = ref - d if (math.isfinite(ref) and math.isfinite(d)) else 0.0
+    if best_only and not shaping > 0.0:
+        shaping = 0.0
     return slack + collision * (1.0 if collided else 0.0) + distance_scale * shaping + success_reward * success
 
 
@@ -192,5 +223,5 @@ def soft_spl_one(d, d0, path_length):
     return soft * d0 / denom
 
 
-__all__ = ["RewardConfig", "reward_one", "spl_one", "soft_spl_one", "EpisodeMetrics", "goal_targets", "spl", "soft_spl", "update_batch",
+__all__ = ["RewardConfig", "SHAPINGS", "reward_one", "spl_one", "soft_spl_one", "EpisodeMetrics", "goal_targets", "spl", "soft_spl", "update_batch",
            "spl_batch", "soft_spl_batch"]

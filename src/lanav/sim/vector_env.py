@@ -77,11 +77,14 @@ EXPERT_KINDS = tuple(experts_mod.EXPERTS)   # the experts lanav.sim.experts defi
 INFO_FLOAT_KEYS = ("success", "spl", "soft_spl", "distance_to_goal", "collisions", "num_steps", "path_length",
                    "geodesic_distance")
 INFO_STR_KEYS = ("episode_id", "scene_id", "object_category")
+REWARD_KINDS = ("distance", "progress", "ovon_finetune")   # the trainer's reward kinds (reward_config_from)
 
 
 def reward_config_from(reward: Any) -> RewardConfig:
     """A :class:`RewardConfig` from itself or from a trainer-style options object with ``kind``
-    ("distance" or "ovon_finetune"), ``slack``, ``success``, ``collision``, ``distance_coef``."""
+    ("distance", "progress" or "ovon_finetune"), ``slack``, ``success``, ``collision``, ``distance_coef``:
+    "distance" is the "delta" shaping of :mod:`lanav.sim.metrics`, "progress" its "best" shaping (pays only
+    for a new closest distance), "ovon_finetune" none."""
     if reward is None:
         return RewardConfig()
     if isinstance(reward, RewardConfig):
@@ -89,11 +92,13 @@ def reward_config_from(reward: Any) -> RewardConfig:
     names = ("kind", "slack", "success", "collision", "distance_coef")
     if all(hasattr(reward, n) for n in names[1:]):
         kind = getattr(reward, "kind", "distance")
-        if kind not in ("distance", "ovon_finetune"):
-            raise ValueError(f"reward kind must be 'distance' or 'ovon_finetune', got {kind!r}")
+        if kind not in REWARD_KINDS:
+            raise ValueError(f"reward kind must be one of {REWARD_KINDS}, got {kind!r}")
+        shaped = kind != "ovon_finetune"
         return RewardConfig(slack_reward=float(reward.slack), success_reward=float(reward.success),
                             collision_reward=float(reward.collision),
-                            distance_reward_scale=float(reward.distance_coef) if kind == "distance" else 0.0)
+                            distance_reward_scale=float(reward.distance_coef) if shaped else 0.0,
+                            shaping="best" if kind == "progress" else "delta")
     raise ValueError(f"reward must be a lanav.sim.metrics.RewardConfig or have fields {names}, got {reward!r}")
 
 
@@ -139,9 +144,9 @@ class _FieldSlots:
 @nb.njit(cache=True)
 def _step_kernel(nav, navb, kind, obj, home_off, home_nz, home_nx, home_cell, env_home, x, z, heading, tilt, actions,
                  forward_step, turn, tilt_step, max_tilt, sliding, running, f_flat, f_off, f_targets, f_count,
-                 exact_radius, d, d0, path_length, collisions, num_steps, prev_action, success_distance, max_steps,
-                 slack, collision_reward, distance_scale, success_reward, reward, terminated, truncated, final,
-                 collided, i_success, i_spl, i_soft, i_dist, i_coll, i_steps, i_path, i_d0):
+                 exact_radius, d, d0, best, path_length, collisions, num_steps, prev_action, success_distance,
+                 max_steps, slack, collision_reward, distance_scale, success_reward, best_only, reward, terminated,
+                 truncated, final, collided, i_success, i_spl, i_soft, i_dist, i_coll, i_steps, i_path, i_d0):
     """Physics, distance to goal, metrics, reward and episode ends of all N envs in one call.
 
     Per running env (bool running [N]): :func:`lanav.sim.agent._step_one` on the packed navigable
@@ -155,7 +160,7 @@ def _step_kernel(nav, navb, kind, obj, home_off, home_nz, home_nx, home_cell, en
         if not running[k]:
             # update_batch's reward times 0 (its sign too: -0.0 under a negative slack)
             reward[k] = np.float32(reward_one(d[k], d[k], False, 0.0, slack, collision_reward, distance_scale,
-                                              success_reward) * 0.0)
+                                              success_reward, best_only) * 0.0)
             continue
         h = env_home[k]
         off = home_off[h]
@@ -179,8 +184,10 @@ def _step_kernel(nav, navb, kind, obj, home_off, home_nz, home_nx, home_cell, en
         dist = geodesic._sample(navb[off:off + c].reshape((nz, nx)), kind[off:off + c].reshape((nz, nx)),
                                 obj[off:off + c].reshape((nz, nx)), f_flat[fo:fo + c].reshape((nz, nx)),
                                 f_targets[k, :f_count[k]], cell, nxp, nzp, exact_radius)
-        d_prev = d[k]
+        ref = best[k] if best_only else d[k]   # the shaping's reference (lanav.sim.metrics: "best" / "delta")
         d[k] = dist
+        if dist < best[k]:
+            best[k] = dist
         # metrics (update_batch)
         num_steps[k] += 1
         path_length[k] += mv
@@ -188,8 +195,8 @@ def _step_kernel(nav, navb, kind, obj, home_off, home_nz, home_nx, home_cell, en
             collisions[k] += 1
         stop = a == STOP
         success = 1.0 if (stop and dist < success_distance) else 0.0
-        reward[k] = np.float32(reward_one(d_prev, dist, col, success, slack, collision_reward, distance_scale,
-                                          success_reward))
+        reward[k] = np.float32(reward_one(ref, dist, col, success, slack, collision_reward, distance_scale,
+                                          success_reward, best_only))
         prev_action[k] = a
         trunc = (not stop) and num_steps[k] >= max_steps
         terminated[k] = stop
@@ -305,6 +312,7 @@ class OVONVectorEnv(gym.vector.VectorEnv):
         self.prev_action = np.zeros(N, np.int64)
         self.d = np.full(N, np.inf)
         self.d0 = np.full(N, np.inf)
+        self.best = np.full(N, np.inf)               # the closest distance so far this episode (reward shaping)
         self.path_length = np.zeros(N)
         self.collisions = np.zeros(N, np.int64)
         self.num_steps = np.zeros(N, np.int64)
@@ -360,7 +368,7 @@ class OVONVectorEnv(gym.vector.VectorEnv):
         self.tilt[i] = 0.0
         self.active[i] = True
         self.prev_action[i] = -1
-        self.d[i] = self.d0[i] = d0
+        self.d[i] = self.d0[i] = self.best[i] = d0
         self.path_length[i] = 0.0
         self.collisions[i] = 0
         self.num_steps[i] = 0
@@ -416,11 +424,11 @@ class OVONVectorEnv(gym.vector.VectorEnv):
         _step_kernel(at.nav, at.nav_bool, at.kind, at.obj, at.off, at.nz, at.nx, at.cell, self.env_home, self.x,
                      self.z, self.heading, self.tilt, a, float(cfg.forward_step), math.radians(cfg.turn_angle),
                      math.radians(cfg.tilt_angle), math.radians(cfg.max_tilt), bool(cfg.allow_sliding), running,
-                     sl.flat, sl.off, sl.targets, sl.count, geodesic.EXACT_RADIUS, self.d, self.d0, self.path_length,
-                     self.collisions, self.num_steps, self.prev_action, float(cfg.success_distance),
+                     sl.flat, sl.off, sl.targets, sl.count, geodesic.EXACT_RADIUS, self.d, self.d0, self.best,
+                     self.path_length, self.collisions, self.num_steps, self.prev_action, float(cfg.success_distance),
                      int(cfg.max_steps), float(rc.slack_reward), float(rc.collision_reward),
-                     float(rc.distance_reward_scale), float(rc.success_reward), reward, terminated, truncated, final,
-                     collided, *fl)
+                     float(rc.distance_reward_scale), float(rc.success_reward), bool(rc.best_only), reward, terminated,
+                     truncated, final, collided, *fl)
         self._collided = collided
         info: dict[str, Any] = {"_final": final}
         info.update(zip(INFO_FLOAT_KEYS, fl))
