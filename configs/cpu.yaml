@@ -3,8 +3,8 @@
 # and frozen MiniLM text), a low-resolution camera, a short context, and a short-episode version of
 # the embedded benchmark (same generator, homes style, vocabulary and splits; episodes start 1-3 m
 # from a goal view point, so the goal is usually in sight after a few turns). DAgger with the
-# oracle (on these episodes its labels are the most learnable), then PPO fine-tuning, as the paper:
-# 42.2 +- 5.1 % SR over 3 seeds vs 19.6 +- 12.0 % for DAgger alone (README "Main job results").
+# oracle (on these episodes its labels are the most learnable), then PPO fine-tuning, as the paper, with a
+# shaped reward: 42.6 +- 1.8 % SR over 3 seeds (AMD EPYC) vs 19.6 +- 12.0 % for DAgger alone (README "Main job results").
 # Image features are computed once per step at acting time and stored in the rollout; updates never
 # run an encoder. The trainable goal-conditioned CNN stays available: model.image_encoder=cnn
 # model.cnn.goal_film=true. lanav study trains on these episodes too (DAgger only unless its ppo_steps is
@@ -60,9 +60,10 @@ dagger:
   num_mini_batch: 4
   inflection_weight: 3.5       # Habitat-Web / PIRLNav (3.48): measured 13.0 % vs 4.5 % SR at 100k steps (pilots, 200 episodes)
 ppo:
-  # fine-tuning from the DAgger stage, as the paper and OVON: on the evaluated setting (no sliding) with
-  # OVON's fine-tune reward (success 5, slack -1e-3). Pilots from one DAgger checkpoint (seed 0, val_seen
-  # SR 19.3 %, 300 episodes): +200k steps 31.7 %; +600k at lr 1e-4 37.3 %, at 3e-4 49.3 % (README "Main job results")
+  # fine-tuning from the DAgger stage, as the paper and OVON: on the evaluated setting (no sliding), OVON's
+  # fine-tune reward terms plus a progress shaping (reward: below). Pilots (OVON's sparse reward) from one DAgger
+  # checkpoint (seed 0, Xeon, val_seen SR 19.3 %, 300 episodes): +200k steps 31.7 %; +600k at lr 1e-4 37.3 %, at
+  # 3e-4 49.3 % (README "Main job results")
   total_steps: 600000
   num_mini_batch: 2
   lr: 3.0e-4                   # tuned for the small model (OVON: 1.5e-5); the critic starts at optim.lr
@@ -74,6 +75,15 @@ ppo:
   actor_update_start: 5
   schedule_unit_steps: 1024
   frozen_modules: [prev_action_embed]   # as OVON; the aligned image tower is frozen throughout (with model.image_encoder=cnn add image_encoder)
+  reward:
+    # OVON's fine-tune terms (success +5, slack -1e-3, collision -0.003) plus the "progress" shaping: + the
+    # decrease of the closest geodesic distance to a goal view point reached so far (never negative; PoliFormer /
+    # SPOC). With OVON's sparse reward alone one seed of three collapsed on a 2-core AMD EPYC (seed 0: PPO's training
+    # SR 0 from ~20k PPO steps on, entropy up, episodes ended by an early STOP: while successes are rare, stopping at
+    # once returns ~0 and searching costs the slack); with the shaping, stopping early forfeits the approach's reward.
+    # The same DAgger stages (bit-identical per seed), 300 val_seen episodes, seeds 0 / 1 / 2 on that EPYC: sparse
+    # 0.0 / 43.7 / 25.3 % SR, progress 44.3 / 40.7 / 42.7 % (README "Main job results")
+    kind: progress
 eval:
   interval_steps: 0            # no validation during training (the training log has SR/SPL per update)
   episodes: 300

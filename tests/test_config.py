@@ -27,6 +27,10 @@ def test_presets_have_the_paper_and_cpu_values():
     cpu = load_config("cpu")
     assert cpu.model.image_encoder == "aligned" and cpu.model.text_encoder == "minilm"
     assert cpu.model.d_model < 512 and cpu.sim.width <= 64
+    # the cpu preset's PPO adds the progress shaping to OVON's fine-tune terms (README "Main job results"); the
+    # paper preset keeps OVON's sparse fine-tune reward
+    assert cpu.ppo.reward.kind == "progress" and paper.ppo.reward.kind == "ovon_finetune"
+    assert (cpu.ppo.reward.success, cpu.ppo.reward.slack, cpu.ppo.reward.collision) == (5.0, -1e-3, -0.003)
     # every preset in configs/ loads
     for p in CONFIG_DIR.glob("*.yaml"):
         assert isinstance(load_config(p.stem), Config)
