@@ -3,7 +3,7 @@
 #     lanav train --preset cpu          # short 1-3 m episodes, writes runs/cpu (~8 min)
 #     lanav train --preset cpu-long     # starts from runs/cpu (~35 min of training on one core)
 # then DAgger with OVON's exploring teacher (it explores a privileged top-down map until the goal is
-# revealed, then heads for it), then PPO fine-tuning with the distance-shaped reward. Results, what was
+# revealed, then heads for it), then PPO fine-tuning with the progress-shaped reward. Results, what was
 # tried, learning curves and where it fails: README "Long episodes (cpu-long)".
 extends: cpu
 model:
@@ -20,12 +20,14 @@ dagger:
 ppo:
   # 1.2M steps gave 11.3 % SR (seed 0), the same run continued to 3M 17.0 % (README "Long episodes")
   total_steps: 3000000
-  # a dense reward: + the decrease of the geodesic distance to the goal's nearest view point each step
-  # (besides success +5 and slack -1e-3). With OVON's sparse fine-tune reward a first run (1.2M DAgger +
-  # 2M PPO steps) collapsed: with successes too rare to give advantages, the entropy bonus drove the
-  # policy to uniform after ~1M PPO steps, whose random STOP ends episodes in ~4 steps (README "Long episodes (cpu-long)")
+  # the cpu preset's shaped reward (inherited, stated here): + the decrease of the closest geodesic distance to a
+  # goal view point reached so far (never negative), besides success +5, slack -1e-3, collision -0.003. With OVON's
+  # sparse fine-tune reward a first run collapsed (the entropy bonus drove the policy to uniform, whose random STOP
+  # ends episodes in ~4 steps); with the "distance" shaping (+ d_{t-1} - d_t: every step away from a goal out of
+  # sight is charged) 3 seeds gave 10.3 +- 3.4 % SR on all 1,000 val_seen episodes; with this "progress" shaping
+  # (and the curriculum from the main job trained with it) seeds 0 / 1: 12.4 / 17.6 % (README "Long episodes (cpu-long)")
   reward:
-    kind: distance
+    kind: progress
 eval:
   # the whole val_seen split (10 homes x 100): its first 300 episodes (3 homes) are easier here (SR 13.8 vs
   # 10.3 % over 3 seeds), so the final evaluation reads all 1,000
