@@ -336,3 +336,13 @@ def test_final_position_is_the_pose_after_the_last_action():
             checked += 1
             moved += int(a[i]) == MOVE_FORWARD
     assert checked >= 5 and moved >= 1, (checked, moved)
+
+
+def test_reward_kinds_are_the_configs():
+    """The env's list of trainer reward kinds and the config's Literal name the same kinds (two lists, one set)."""
+    import typing
+
+    from lanav.config import RewardConfig as TrainerReward
+    from lanav.sim.vector_env import REWARD_KINDS
+
+    assert set(typing.get_args(typing.get_type_hints(TrainerReward)["kind"])) == set(REWARD_KINDS)
