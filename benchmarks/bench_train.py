@@ -3,6 +3,8 @@
     python benchmarks/bench_train.py                       # cpu preset + paper dims (l=100, 500), table + JSON
     python benchmarks/bench_train.py --cases cpu --updates 3 --json out.json
     python benchmarks/bench_train.py --fake-env            # the corridor stand-in env (no simulator cost)
+    python benchmarks/bench_train.py --cases cpu --threads 1 --cpu-kernels torch auto --repeats 2
+                                   # the gated delta rule's chunked PyTorch form vs the fused numba kernel, interleaved
 
 Cases (offline encoders everywhere: cached MiniLM text; images as each case says):
     cpu          the cpu preset as is (the frozen aligned tower: features stored, never re-run)
@@ -26,6 +28,7 @@ first-use misses to every iteration.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import platform
 import sys
@@ -94,9 +97,12 @@ def warm_trainer(tr, warm_fields: bool = True) -> dict:
 
 
 def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: int, fake_env: bool,
-             bf16: bool, backbone: str, warm_fields: bool = True) -> dict:
+             bf16: bool, backbone: str, warm_fields: bool = True, cpu_kernel: str = "auto") -> dict:
+    from lanav import ops
     from lanav.config import load_config
     from lanav.train.trainer import Trainer
+
+    ops.set_cpu_kernel(cpu_kernel)
 
     extra = [f"model.backbone={backbone}", f"stages=[{stage}]", f"bf16={str(bf16).lower()}"] + BENCH_OVERRIDES
     cfg = load_config("cpu", overrides + extra)
@@ -121,7 +127,7 @@ def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: 
     row = {"case": name, "stage": stage, "backbone": backbone, "bf16": bf16, "num_envs": tr.N, "rollout_length": tr.T,
            "d_model": cfg.model.d_model, "n_layers": cfg.model.n_layers, "resolution": f"{cfg.sim.width}x{cfg.sim.height}",
            "updates": updates, "env_steps": steps, "seconds": total, "steps_per_s": steps / total,
-           "cpu_seconds": cpu, "steps_per_cpu_s": steps / cpu,
+           "cpu_seconds": cpu, "steps_per_cpu_s": steps / cpu, "cpu_kernel": cpu_kernel,
            "params": sum(p.numel() for p in tr.policy.parameters() if p.requires_grad), "fake_env": fake_env,
            "warm_fields": warm_fields, "field_warmup": fields}
     for k in PHASES:
@@ -163,10 +169,11 @@ def bf16_curve(updates: int, fake_env: bool, backbone: str, overrides: list[str]
 
 
 def print_table(rows: list[dict]) -> None:
-    cols = ["case", "stage", "N", "l", "steps/s", "/cpu-s"] + [p[:7] for p in PHASES] + ["other"]
+    cols = ["case", "stage", "kernel", "N", "l", "steps/s", "/cpu-s"] + [p[:7] for p in PHASES] + ["other"]
     print(" ".join(f"{c:>10}" for c in cols))
     for r in rows:
-        vals = [r["case"], r["stage"], r["num_envs"], r["rollout_length"], f"{r['steps_per_s']:.0f}",
+        vals = [r["case"], r["stage"], r.get("cpu_kernel", "auto"), r["num_envs"], r["rollout_length"],
+                f"{r['steps_per_s']:.0f}",
                 f"{r['steps_per_cpu_s']:.0f}"]
         vals += [f"{100 * r[f'share_{p}']:.1f}%" for p in PHASES] + [f"{100 * r['share_other']:.1f}%"]
         print(" ".join(f"{v:>10}" for v in vals), flush=True)
@@ -192,6 +199,9 @@ def main(argv=None) -> int:
     ap.add_argument("--cold-fields", action="store_true",
                     help="do not precompute the training split's goal fields (charge first-use misses to the timed updates)")
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: leave the default)")
+    ap.add_argument("--cpu-kernels", nargs="+", default=["auto"], choices=["auto", "torch", "fused"],
+                    help="CPU form(s) of the gated delta rule (lanav.ops.set_cpu_kernel), run one after the other")
+    ap.add_argument("--repeats", type=int, default=1, help="run every (case, stage, kernel) this many times, interleaved")
     ap.add_argument("--json", default="benchmarks/bench_train.json")
     ap.add_argument("--bf16-curve", type=int, default=0, metavar="UPDATES",
                     help="instead: DAgger fp32 vs bf16 for this many updates (cpu preset), loss curves + speed-up")
@@ -215,11 +225,12 @@ def main(argv=None) -> int:
     rows = []
     for name in args.cases:
         for stage in args.stages:
-            for bf16 in ([False, True] if args.bf16 else [False]):
-                print(f"... {name} {stage} bf16={bf16}", file=sys.stderr, flush=True)
+            for bf16, _, kernel in itertools.product([False, True] if args.bf16 else [False], range(args.repeats),
+                                                     args.cpu_kernels):
+                print(f"... {name} {stage} bf16={bf16} cpu kernel {kernel}", file=sys.stderr, flush=True)
                 ov = CASES[name] + ([f"rollout.num_envs={args.envs}"] if args.envs else [])
                 rows.append(run_case(name, ov, stage, args.updates, args.warmup, args.fake_env, bf16, args.backbone,
-                                     warm_fields=not args.cold_fields))
+                                     warm_fields=not args.cold_fields, cpu_kernel=kernel))
                 fw = rows[-1]["field_warmup"]
                 if fw["fields"]:
                     print(f"    (goal fields precomputed outside the timing: {fw['fields']} in {fw['seconds']:.1f} s, "

@@ -11,7 +11,8 @@ Three sections, each a table row set and a JSON record:
    recurrence in float64 on the same (dtype-rounded) inputs; a form passes when its largest relative
    error is within ``TOLERANCES[dtype]``. Also reported: fla vs ours directly.
    On CPU (``--device cpu``) fla's Triton path cannot run; fla's plain-PyTorch
-   ``naive_recurrent_gated_delta_rule``, run episode segment by episode segment, stands in for it.
+   ``naive_recurrent_gated_delta_rule``, run episode segment by episode segment, stands in for it, and our
+   fused numba CPU kernel (``set_cpu_kernel("fused")``) is checked beside the PyTorch forms.
 2. ``train``: one training step (forward, backward, Adam) of a paper-dimension WSLA policy core in bf16
    autocast: fused inputs 768 + 768 + 32 -> Linear to d = 512, the 4-layer WSLA backbone (l = 500),
    action and value heads, on one mini-batch (32 envs x 500 steps / 16 mini-batches = 2 x 500 tokens);
@@ -210,8 +211,27 @@ def kernel_forms(device: str) -> dict[str, tuple[Callable, bool]]:
         forms["fla chunk (triton)"] = (_lanav("chunk_gated_delta_rule", False, backend.FLA), True)
         forms["fla recurrent (triton)"] = (_lanav("fused_recurrent_gated_delta_rule", False, backend.FLA), False)
     else:
+        forms["lanav cpu-fused (numba)"] = (_cpu_fused(), True)
         forms["fla naive recurrent (segments)"] = (fla_naive_segments, True)
     return forms
+
+
+def _cpu_fused() -> Callable:
+    """``chunk_gated_delta_rule`` on the fused numba CPU kernel (``lanav.ops.set_cpu_kernel("fused")``)."""
+    import lanav.ops as ops
+    from lanav.ops import backend
+
+    def fn(q, k, v, g, beta, h0, es):
+        ops.set_cpu_kernel("fused")
+        try:
+            o, S = ops.chunk_gated_delta_rule(q, k, v, g, beta, initial_state=h0, output_final_state=True,
+                                              episode_start=es)
+        finally:
+            ops.set_cpu_kernel("auto")
+        if backend.last_backend() != backend.CPU_FUSED:
+            raise RuntimeError(f"chunk_gated_delta_rule ran on {backend.last_backend()!r}, expected {backend.CPU_FUSED!r}")
+        return o, S
+    return fn
 
 
 def check_kernels(s: Sizes, device: str, log=print) -> list[dict]:

@@ -71,9 +71,9 @@ def test_cpu_quick_smoke_run_writes_its_report(gc, tmp_path, capsys):
     assert rep["pass"] is True and rep["device"] == "cpu" and set(rep["sections"]) == {"kernels", "train", "siglip"}
     rows = rep["sections"]["kernels"]["rows"]
     checked = [r for r in rows if "pass" in r]
-    assert len(checked) == 2 * 2 * 3 and all(r["pass"] and r["max_err"] <= r["tol"] for r in checked)
+    assert len(checked) == 2 * 2 * 4 and all(r["pass"] and r["max_err"] <= r["tol"] for r in checked)
     assert {r["form"] for r in checked} == {"lanav chunk (torch)", "lanav recurrent (torch)",
-                                            "fla naive recurrent (segments)"}
+                                            "lanav cpu-fused (numba)", "fla naive recurrent (segments)"}
     for r in checked:   # every gradient was compared (the delta rule has no g)
         assert {k for k in r if k.startswith("err_d")} == {f"err_d{n}" for n in gc.GRAD_NAMES
                                                            if n != "g" or r["kernel"] == "gated_delta_rule"}

@@ -163,7 +163,9 @@ def test_gdr_defaults_final_state_scale_and_record(form):
     o_ref, s_ref = naive_gated_delta_rule(q, k, v, g, beta, initial_state=h0, episode_start=es)
     o, s = form(q, k, v, g, beta, initial_state=h0, output_final_state=True, episode_start=es)
     assert rel(o, o_ref) < 1e-12 and rel(s, s_ref) < 1e-12
-    assert backend.last_backend() == "lanav-torch" and backend.last_op() == form.__name__
+    # small heads on CPU: the chunked entry point runs the fused numba kernel ("auto" mode)
+    want = backend.CPU_FUSED if form is ops.chunk_gated_delta_rule else backend.TORCH
+    assert backend.last_backend() == want and backend.last_op() == form.__name__
     o2, s2 = form(q, k, v, g, beta, initial_state=h0, episode_start=es)
     assert s2 is None and torch.equal(o, o2)
     o3, _ = form(q, k, v, g, beta, scale=0.3, initial_state=h0, episode_start=es)

@@ -1,4 +1,9 @@
-"""lanav.ops gated delta rule: chunked form vs token recurrence vs the naive oracle vs fla's naive references."""
+"""lanav.ops gated delta rule: chunked form vs token recurrence vs the naive oracle vs fla's naive references.
+
+Every test runs twice, once per CPU form of ``chunk_gated_delta_rule`` (the chunked PyTorch form and the fused
+numba kernel, ``ops.set_cpu_kernel``), except those about the chunked form's own internals (``CHUNKED_ONLY``);
+tests/ops/test_cpu_fused.py has the fused kernel's own tests.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +15,21 @@ from lanav import ops
 from lanav.ops import naive
 from lanav.ops import fla_glue
 from tests._numerics import rel
+
+CHUNKED_ONLY = {"test_memory_lean_backward_equals_plain_graph_fp64", "test_memory_lean_saves_less_than_plain_graph"}
+
+
+def pytest_generate_tests(metafunc):
+    if "cpu_kernel" in metafunc.fixturenames:
+        kernels = ["torch"] if metafunc.function.__name__ in CHUNKED_ONLY else ["torch", "fused"]
+        metafunc.parametrize("cpu_kernel", kernels)
+
+
+@pytest.fixture(autouse=True)
+def _kernel(cpu_kernel):
+    ops.set_cpu_kernel(cpu_kernel)
+    yield cpu_kernel
+    ops.set_cpu_kernel("auto")
 
 
 def make(B=3, T=45, H=2, K=8, V=6, dtype=torch.float64, seed=0, p_start=0.08, gated=True, strong=False):
@@ -166,10 +186,11 @@ def test_fla_packing_glue_is_exact():
         assert rel(o, o_ref) < 1e-10 and rel(s, s_ref) < 1e-10
 
 
-def test_backend_recorded_on_cpu():
+def test_backend_recorded_on_cpu(cpu_kernel):
     q, k, v, g, beta, h0, es = make(B=1, T=3)
     ops.chunk_gated_delta_rule(q, k, v, g, beta)
-    assert ops.last_backend() == "lanav-torch" and ops.last_op() == "chunk_gated_delta_rule"
+    want = {"torch": "lanav-torch", "fused": "lanav-cpu-fused"}[cpu_kernel]
+    assert ops.last_backend() == want and ops.last_op() == "chunk_gated_delta_rule"
     ops.fused_recurrent_gated_delta_rule(q, k, v, g, beta)
     assert ops.last_op() == "fused_recurrent_gated_delta_rule"
 

@@ -1,6 +1,8 @@
 """Kernel benchmark: forward + backward time of the gated delta rule forms on identical inputs (CPU or CUDA).
 
-Rows (``run_kernel_bench``): lanav chunked kernel, lanav token recurrence, fla's ``naive_recurrent_gated_delta_rule``
+Rows (``run_kernel_bench``): lanav chunked kernel (the PyTorch form), on CPU lanav's fused numba kernel
+(``ops/gated_delta_rule/cpu_fused.py``, which ``chunk_gated_delta_rule`` runs on CPU for heads up to
+``ops.backend.CPU_FUSED_MAX_HEAD``), lanav token recurrence, fla's ``naive_recurrent_gated_delta_rule``
 and ``naive_chunk_gated_delta_rule`` (plain PyTorch references; skipped with a note where fla does not import).
 Each row: best of ``repeats`` wall-clock times (ms; rounds over all forms in turn) of forward + backward of
 sum(o) + sum(S), and the ratio of that row's time to ours (``x_vs_ours`` > 1 means slower than our chunked kernel).
@@ -19,7 +21,7 @@ from typing import Callable
 import torch
 import torch.nn.functional as F
 
-from lanav.ops import chunk_gated_delta_rule, fused_recurrent_gated_delta_rule
+from lanav.ops import backend, chunk_gated_delta_rule, fused_recurrent_gated_delta_rule, set_cpu_kernel
 
 
 def _inputs(B, T, H, K, V, device, dtype, seed=0):
@@ -47,13 +49,27 @@ def _time_once(fn: Callable, args, device) -> float:
     return time.perf_counter() - t0
 
 
-def _forms(chunk_size: int):
-    forms = {
-        "lanav chunk": lambda q, k, v, g, b, h0: chunk_gated_delta_rule(
-            q, k, v, g, b, initial_state=h0, output_final_state=True, chunk_size=chunk_size),
-        "lanav recurrent": lambda q, k, v, g, b, h0: fused_recurrent_gated_delta_rule(
-            q, k, v, g, b, initial_state=h0, output_final_state=True),
-    }
+def _with_cpu_kernel(mode: str, fn: Callable) -> Callable:
+    """``fn`` run with ``chunk_gated_delta_rule``'s CPU form set to ``mode`` (then set back)."""
+    def run(*args):
+        old = backend.cpu_kernel()
+        set_cpu_kernel(mode)
+        try:
+            return fn(*args)
+        finally:
+            set_cpu_kernel(old)
+    return run
+
+
+def _forms(chunk_size: int, device: torch.device = torch.device("cpu")):
+    def chunk(q, k, v, g, b, h0):
+        return chunk_gated_delta_rule(q, k, v, g, b, initial_state=h0, output_final_state=True, chunk_size=chunk_size)
+
+    forms = {"lanav chunk": _with_cpu_kernel("torch", chunk)}
+    if device.type == "cpu":
+        forms["lanav cpu-fused"] = _with_cpu_kernel("fused", chunk)
+    forms["lanav recurrent"] = lambda q, k, v, g, b, h0: fused_recurrent_gated_delta_rule(
+        q, k, v, g, b, initial_state=h0, output_final_state=True)
     notes = {}
     try:
         from fla.ops.gated_delta_rule.naive import naive_chunk_gated_delta_rule, naive_recurrent_gated_delta_rule
@@ -80,7 +96,7 @@ def run_kernel_bench(B: int = 8, T: int = 512, H: int = 4, K: int = 128, V: int 
         torch.set_num_threads(threads)
     try:
         args = _inputs(B, T, H, K, V, device, dtype)
-        forms, notes = _forms(chunk_size)
+        forms, notes = _forms(chunk_size, device)
         for fn in forms.values():  # warm-up
             _time_once(fn, args, device)
         # rounds of every form in turn (not all repeats of one form, then the next): on a shared machine each

@@ -1,8 +1,10 @@
 """Which implementation ran last, and the lazy, optional import of fla's Triton kernels.
 
-``last_backend()`` returns "lanav-torch" (our plain-PyTorch chunked / recurrent forms) or "fla-triton"
-(fla's GPU kernels, used only for CUDA tensors when ``fla`` imports). Every dispatch also writes one
-debug line to the ``lanav.ops`` logger.
+``last_backend()`` returns "lanav-torch" (our plain-PyTorch chunked / recurrent forms), "lanav-cpu-fused"
+(our numba kernel of the gated delta rule, ``gated_delta_rule/cpu_fused.py``: CPU tensors with heads up to
+``CPU_FUSED_MAX_HEAD``) or "fla-triton" (fla's GPU kernels, used only for CUDA tensors when ``fla`` imports).
+Every dispatch also writes one debug line to the ``lanav.ops`` logger. ``set_cpu_kernel`` picks the CPU form
+of ``chunk_gated_delta_rule`` ("auto", "torch", "fused"; tests compare the two).
 """
 
 from __future__ import annotations
@@ -13,7 +15,15 @@ from functools import lru_cache
 logger = logging.getLogger("lanav.ops")
 
 TORCH = "lanav-torch"
+CPU_FUSED = "lanav-cpu-fused"
 FLA = "fla-triton"
+# Head sizes (K and V) up to which "auto" runs the gated delta rule's training form on CPU in the fused numba
+# kernel rather than the chunked PyTorch form. Measured forward + backward side by side, one thread, B 8, T 32,
+# 16 heads (`lanav bench kernels --B 8 --T 32 --H 16 --K 16 --V 16`, then K = V = 32 / 64 / 128; a loaded AMD EPYC):
+# K = 16 (the cpu preset's WSLA sub-heads) 3.0x faster, 32 1.7x, 64 1.2x; at 128 (the paper's heads) the chunked
+# form is 1.5x faster (its batched matmuls win there).
+CPU_FUSED_MAX_HEAD = 64
+CPU_KERNELS = ("auto", "torch", "fused")
 
 _last: dict[str, str | None] = {"backend": None, "op": None}
 
@@ -48,7 +58,8 @@ _force_torch = {"on": False}
 
 
 def set_force_torch(on: bool) -> None:
-    """Force our PyTorch kernels even on CUDA (for comparing against fla on the GPU)."""
+    """Force our PyTorch kernels even on CUDA (for comparing against fla on the GPU), and on CPU the chunked
+    PyTorch form over the fused numba kernel."""
     _force_torch["on"] = bool(on)
 
 
@@ -57,3 +68,29 @@ def use_fla(*tensors) -> bool:
     if _force_torch["on"] or not all(t is None or t.is_cuda for t in tensors):
         return False
     return fla_gated_delta_rule() is not None
+
+
+_cpu_kernel = {"mode": "auto"}
+
+
+def set_cpu_kernel(mode: str) -> None:
+    """The CPU form of ``chunk_gated_delta_rule``: "auto" (fused for heads up to ``CPU_FUSED_MAX_HEAD``, else the
+    chunked PyTorch form), "torch" (always the chunked form) or "fused" (always the numba kernel)."""
+    if mode not in CPU_KERNELS:
+        raise ValueError(f"cpu kernel must be one of {CPU_KERNELS}, got {mode!r}")
+    _cpu_kernel["mode"] = mode
+
+
+def cpu_kernel() -> str:
+    return _cpu_kernel["mode"]
+
+
+def use_cpu_fused(q, v, memory_lean: bool = True) -> bool:
+    """True where ``chunk_gated_delta_rule`` runs the fused numba kernel: CPU tensors, ``set_force_torch`` off, and
+    the mode ("fused"; "auto": heads K, V <= CPU_FUSED_MAX_HEAD and the memory-lean form asked for)."""
+    mode = _cpu_kernel["mode"]
+    if mode == "torch" or _force_torch["on"] or q.device.type != "cpu":
+        return False
+    if mode == "fused":
+        return True
+    return bool(memory_lean) and max(q.shape[-1], v.shape[-1]) <= CPU_FUSED_MAX_HEAD

@@ -21,7 +21,9 @@ part (D, Kb, Qg, Kd, ...) a group of chunks at a time. Forward temporaries are a
 ``memory_lean=False`` gives the plain graph (kept for tests and comparisons). Gates, decays and the state are
 computed in float32 (float64 stays float64); the output is cast back to the input dtype.
 
-On CUDA with fla importable it calls fla's Triton kernel instead (see ``fla_glue``).
+On CUDA with fla importable it calls fla's Triton kernel instead (see ``fla_glue``); on CPU with small heads the
+fused numba kernel of ``cpu_fused`` (the same recurrence, token by token, with its own hand-written backward;
+``lanav.ops.backend.use_cpu_fused`` says where, ``set_cpu_kernel`` overrides).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from torch import Tensor
 
 from lanav.ops import backend
 from lanav.ops.dtypes import work_dtype
+from lanav.ops.gated_delta_rule.cpu_fused import fused_cpu_gated_delta_rule
 from lanav.ops.gated_delta_rule.inputs import validate, via_unpacked
 from lanav.ops.segments import chunk_segments, pad_time
 from lanav.ops.tri_inverse import unit_lower_inverse
@@ -52,7 +55,7 @@ def chunk_gated_delta_rule(q: Tensor, k: Tensor, v: Tensor, g: Tensor | None, be
             :func:`auto_chunk_size` (by head size) on the PyTorch path;
         memory_lean: (PyTorch path, with autograd) keep only the inputs, one state per chunk, V' and a few C x C
             matrices per chunk for the backward and recompute the rest there (same gradients); False lets autograd
-            keep every intermediate.
+            keep every intermediate (and, on CPU in "auto" mode, picks the chunked form over the fused kernel).
     Returns:
         o [B, T, H, V] in q's dtype; final state [B, H, K, V] (float32, or float64 for float64 inputs) if
         ``output_final_state`` else None.
@@ -65,6 +68,14 @@ def chunk_gated_delta_rule(q: Tensor, k: Tensor, v: Tensor, g: Tensor | None, be
         backend.record("chunk_gated_delta_rule", backend.FLA)
         return fla_chunk(q, k, v, g, beta, scale, initial_state, output_final_state, cu_seqlens, episode_start,
                          64 if chunk_size is None else chunk_size)
+    if backend.use_cpu_fused(q, v, memory_lean):
+        backend.record("chunk_gated_delta_rule", backend.CPU_FUSED)
+        kw = dict(scale=scale, initial_state=initial_state, episode_start=None)
+        if cu is not None:
+            o, s = via_unpacked(_fused, q, k, v, g, beta, cu, kw)
+        else:
+            o, s = _fused(q, k, v, g, beta, **dict(kw, episode_start=episode_start))
+        return o, (s if output_final_state else None)
     backend.record("chunk_gated_delta_rule", backend.TORCH)
     if chunk_size is None:
         chunk_size = auto_chunk_size(K)
@@ -76,6 +87,10 @@ def chunk_gated_delta_rule(q: Tensor, k: Tensor, v: Tensor, g: Tensor | None, be
         o, s = _chunk_torch(q, k, v, g, beta, scale=scale, initial_state=initial_state, episode_start=episode_start,
                             chunk_size=chunk_size, memory_lean=memory_lean)
     return o, (s if output_final_state else None)
+
+
+def _fused(q, k, v, g, beta, scale, initial_state, episode_start):
+    return fused_cpu_gated_delta_rule(q, k, v, g, beta, scale, initial_state, episode_start)
 
 
 def auto_chunk_size(head_dim: int) -> int:
