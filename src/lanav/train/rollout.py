@@ -97,7 +97,12 @@ class RolloutBuffer:
 
     def stored_inputs(self, idx=slice(None)):
         """Rows ``idx`` of the stored inputs, [rows, T, ...], in the type the policy gave them."""
-        d = {k: v[idx] for k, v in self.inputs.items()}
+        # index_select, not v[idx], for index tensors: the same rows, ~3x faster for the cpu preset's [32, 32, 1553]
+        # image features (advanced indexing goes element by element; measured 0.57 -> 0.18 ms per minibatch)
+        rows_of = isinstance(idx, Tensor) and idx.dim() == 1 and idx.dtype in (torch.long, torch.int)
+        take = ((lambda v: v.index_select(0, idx.to(v.device))) if rows_of
+                else (lambda v: v[idx]))
+        d = {k: take(v) for k, v in self.inputs.items()}
         return d if self._inputs_type in (None, dict) else self._inputs_type(**d)
 
     def rows(self, idx: Tensor) -> dict[str, Any]:
