@@ -18,10 +18,10 @@ TORCH = "lanav-torch"
 CPU_FUSED = "lanav-cpu-fused"
 FLA = "fla-triton"
 # Head sizes (K and V) up to which "auto" runs the gated delta rule's training form on CPU in the fused numba
-# kernel rather than the chunked PyTorch form. Measured forward + backward side by side, one thread, B 8, T 32,
-# 16 heads (`lanav bench kernels --B 8 --T 32 --H 16 --K 16 --V 16`, then K = V = 32 / 64 / 128; a loaded AMD EPYC):
-# K = 16 (the cpu preset's WSLA sub-heads) 3.0x faster, 32 1.7x, 64 1.2x; at 128 (the paper's heads) the chunked
-# form is 1.5x faster (its batched matmuls win there).
+# kernel rather than the chunked PyTorch form. Forward + backward side by side, one thread, B 8, T 32, 16 heads
+# (`lanav bench kernels --B 8 --T 32 --H 16 --K 16 --V 16`, then K = V = 32 / 64 / 128; AMD EPYC, loaded;
+# benchmarks/results/bench_kernels_cpu_fused.json): K = 16 (the cpu preset's WSLA sub-heads) 2.9x faster, 32 1.6x,
+# 64 1.1x; at 128 (the paper's heads) the chunked form is 1.7x faster (its batched matmuls win there).
 CPU_FUSED_MAX_HEAD = 64
 CPU_KERNELS = ("auto", "torch", "fused")
 
