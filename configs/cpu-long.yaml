@@ -1,7 +1,7 @@
 # OVON-length episodes on a CPU (issue 11 part 5): the cpu preset's policy, encoders and camera on the
 # embedded benchmark's full 1-30 m episodes (OVON's range). A curriculum of two runs:
 #     lanav train --preset cpu          # short 1-3 m episodes, writes runs/cpu (~8 min)
-#     lanav train --preset cpu-long     # starts from runs/cpu (~35 min of training on one core)
+#     lanav train --preset cpu-long     # starts from runs/cpu (~25 min of training CPU on a Xeon, ~55 on an AMD EPYC)
 # then DAgger with OVON's exploring teacher (it explores a privileged top-down map until the goal is
 # revealed, then heads for it), then PPO fine-tuning with the progress-shaped reward. Results, what was
 # tried, learning curves and where it fails: README "Long episodes (cpu-long)".
@@ -25,7 +25,8 @@ ppo:
   # sparse fine-tune reward a first run collapsed (the entropy bonus drove the policy to uniform, whose random STOP
   # ends episodes in ~4 steps); with the "distance" shaping (+ d_{t-1} - d_t: every step away from a goal out of
   # sight is charged) 3 seeds gave 10.3 +- 3.4 % SR on all 1,000 val_seen episodes; with this "progress" shaping
-  # (and the curriculum from the main job trained with it) seeds 0 / 1: 12.4 / 17.6 % (README "Long episodes (cpu-long)")
+  # (and the curriculum from the main job trained with it) seeds 0 / 1 / 2: 12.4 / 17.6 / 12.4 % = 14.1 +- 3.0 %, 2.5 +- 0.6 %
+  # beyond 15 m (README "Long episodes (cpu-long)")
   reward:
     kind: progress
 eval:
