@@ -201,7 +201,8 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: leave the default)")
     ap.add_argument("--cpu-kernels", nargs="+", default=["auto"], choices=["auto", "torch", "fused"],
                     help="CPU form(s) of the gated delta rule (lanav.ops.set_cpu_kernel), run one after the other")
-    ap.add_argument("--repeats", type=int, default=1, help="run every (case, stage, kernel) this many times, interleaved")
+    ap.add_argument("--repeats", type=int, default=1,
+                    help="run every (case, stage, kernel) this many times, interleaved")
     ap.add_argument("--json", default="benchmarks/bench_train.json")
     ap.add_argument("--bf16-curve", type=int, default=0, metavar="UPDATES",
                     help="instead: DAgger fp32 vs bf16 for this many updates (cpu preset), loss curves + speed-up")

@@ -229,7 +229,8 @@ def _cpu_fused() -> Callable:
         finally:
             ops.set_cpu_kernel("auto")
         if backend.last_backend() != backend.CPU_FUSED:
-            raise RuntimeError(f"chunk_gated_delta_rule ran on {backend.last_backend()!r}, expected {backend.CPU_FUSED!r}")
+            raise RuntimeError(f"chunk_gated_delta_rule ran on {backend.last_backend()!r}, "
+                               f"expected {backend.CPU_FUSED!r}")
         return o, S
     return fn
 

@@ -58,8 +58,12 @@ def test_forward_and_gradients_equal_the_naive_recurrence_fp64(chunk, gated):
     names = [n for n in "q k v g beta h0".split() if gated or n != "g"]
     for final, outputs in ((True, True), (False, True), (True, False)):   # either gradient alone, and both
         leaves = [None if x is None else x.clone().requires_grad_(True) for x in (q, k, v, g, beta, h0)]
-        fused = lambda q, k, v, g, b, s0, es: fused_cpu_gated_delta_rule(q, k, v, g, b, None, s0, es, chunk=chunk)  # noqa: E731
-        naive = lambda q, k, v, g, b, s0, es: naive_gated_delta_rule(q, k, v, g, b, None, s0, es)  # noqa: E731
+        def fused(q, k, v, g, b, s0, es):
+            return fused_cpu_gated_delta_rule(q, k, v, g, b, None, s0, es, chunk=chunk)
+
+        def naive(q, k, v, g, b, s0, es):
+            return naive_gated_delta_rule(q, k, v, g, b, None, s0, es)
+
         o, s, ga = grads(fused, leaves, es, w_o, w_s, final, outputs)
         o_ref, s_ref, gb = grads(naive, leaves, es, w_o, w_s, final, outputs)
         assert o.dtype == torch.float64 and s.dtype == torch.float64
@@ -132,9 +136,13 @@ def test_packed_sequences_through_the_fused_kernel():
         assert rel(s[i], s_ref[0]) < 1e-12
 
 
-@pytest.mark.parametrize("make_layer", [lambda: DeltaRuleMixer(32, 2, gated=True), lambda: DeltaRuleMixer(32, 2, gated=False),
-                                        lambda: WSLAMixer(32, 2, expand=4), lambda: WSLAMixer(32, 2, use_short_conv=True)],
-                         ids=["gated_deltanet", "deltanet", "wsla", "wsla_short_conv"])
+LAYERS = {"gated_deltanet": lambda: DeltaRuleMixer(32, 2, gated=True),
+          "deltanet": lambda: DeltaRuleMixer(32, 2, gated=False),
+          "wsla": lambda: WSLAMixer(32, 2, expand=4),
+          "wsla_short_conv": lambda: WSLAMixer(32, 2, use_short_conv=True)}
+
+
+@pytest.mark.parametrize("make_layer", list(LAYERS.values()), ids=list(LAYERS))
 def test_layers_equal_on_both_cpu_forms_fp64(make_layer):
     """A delta-rule mixer's training forward, its final state and every parameter's gradient are the same on the
     chunked PyTorch form and on the fused kernel (float64), with episode starts and a carried state."""

@@ -84,7 +84,7 @@ def _backward(q, k, v, g, beta, start, scale, C, kept, Rf, do, dfinal,
     B, T, H, K = q.shape
     V = v.shape[3]
     dt = q.dtype
-    zero, one, sc = dt.type(0), dt.type(1), dt.type(scale)
+    zero, sc = dt.type(0), dt.type(scale)
     S = np.empty((K, V), dt)
     dS = np.empty((K, V), dt)
     P = np.empty((C, K, V), dt)       # entering states (after the reset) of the chunk's tokens
@@ -196,8 +196,8 @@ class _FusedCPU(torch.autograd.Function):
         dfinal = torch.zeros_like(kept[:, :, 0]) if dfinal is None else dfinal.to(q.dtype)
         dq, dk, dv = torch.empty_like(q), torch.empty_like(k), torch.empty_like(v)
         dg, dbeta, dS0 = torch.empty_like(g), torch.empty_like(beta), torch.empty_like(dfinal)
-        _backward(_np(q), _np(k), _np(v), _np(g), _np(beta), _np(start), ctx.scale, ctx.C, _np(kept), R.numpy(), _np(do),
-                  _np(dfinal), dq.numpy(), dk.numpy(), dv.numpy(), dg.numpy(), dbeta.numpy(), dS0.numpy())
+        _backward(_np(q), _np(k), _np(v), _np(g), _np(beta), _np(start), ctx.scale, ctx.C, _np(kept), R.numpy(),
+                  _np(do), _np(dfinal), dq.numpy(), dk.numpy(), dv.numpy(), dg.numpy(), dbeta.numpy(), dS0.numpy())
         return dq, dk, dv, dg, dbeta, dS0, None, None, None
 
 
@@ -207,8 +207,8 @@ def fused_cpu_gated_delta_rule(q: Tensor, k: Tensor, v: Tensor, g: Tensor | None
     """The gated delta rule on CPU tensors (already validated; no ``cu_seqlens``: the caller unpacks them).
 
     Same arguments as ``chunk_gated_delta_rule``; ``chunk``: tokens between the states kept for the backward
-    (None: ``CHECKPOINT_CHUNK``; the result does not depend on it). Returns (o [B, T, H, V] in q's dtype, final state [B, H, K, V] in the work dtype).
-    Differentiable in q, k, v, g, beta and the initial state."""
+    (None: ``CHECKPOINT_CHUNK``; the result does not depend on it). Returns (o [B, T, H, V] in q's dtype, final
+    state [B, H, K, V] in the work dtype). Differentiable in q, k, v, g, beta and the initial state."""
     B, T, H, K = q.shape
     V = v.shape[-1]
     if q.device.type != "cpu":
