@@ -222,12 +222,9 @@ def _cpu_fused() -> Callable:
     from lanav.ops import backend
 
     def fn(q, k, v, g, beta, h0, es):
-        ops.set_cpu_kernel("fused")
-        try:
+        with backend.using_cpu_kernel("fused"):
             o, S = ops.chunk_gated_delta_rule(q, k, v, g, beta, initial_state=h0, output_final_state=True,
                                               episode_start=es)
-        finally:
-            ops.set_cpu_kernel("auto")
         if backend.last_backend() != backend.CPU_FUSED:
             raise RuntimeError(f"chunk_gated_delta_rule ran on {backend.last_backend()!r}, "
                                f"expected {backend.CPU_FUSED!r}")

@@ -118,6 +118,15 @@ def test_auto_mode_routes_small_heads_to_the_fused_kernel():
     assert ops.last_backend() == backend.TORCH
     with pytest.raises(ValueError, match=r"cpu kernel must be one of \('auto', 'torch', 'fused'\), got 'numba'"):
         ops.set_cpu_kernel("numba")
+    ops.set_cpu_kernel("fused")
+    with pytest.raises(RuntimeError, match="inside"):
+        with backend.using_cpu_kernel("torch"):
+            assert backend.cpu_kernel() == "torch"
+            raise RuntimeError("inside")
+    assert backend.cpu_kernel() == "fused"        # the previous mode is back, also after an error
+    with pytest.raises(ValueError, match="cpu kernel must be one of"), backend.using_cpu_kernel("numba"):
+        pass
+    assert backend.cpu_kernel() == "fused"
     with pytest.raises(ValueError, match="chunk must be a positive int or None, got 0"):
         fused_cpu_gated_delta_rule(q, k, v, g, beta, None, None, None, chunk=0)
 

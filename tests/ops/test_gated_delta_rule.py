@@ -12,7 +12,7 @@ import torch
 import torch.nn.functional as F
 
 from lanav import ops
-from lanav.ops import naive
+from lanav.ops import backend, naive
 from lanav.ops import fla_glue
 from tests._numerics import rel
 
@@ -27,9 +27,8 @@ def pytest_generate_tests(metafunc):
 
 @pytest.fixture(autouse=True)
 def _kernel(cpu_kernel):
-    ops.set_cpu_kernel(cpu_kernel)
-    yield cpu_kernel
-    ops.set_cpu_kernel("auto")
+    with backend.using_cpu_kernel(cpu_kernel):
+        yield cpu_kernel
 
 
 def make(B=3, T=45, H=2, K=8, V=6, dtype=torch.float64, seed=0, p_start=0.08, gated=True, strong=False):

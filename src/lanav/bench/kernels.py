@@ -21,7 +21,8 @@ from typing import Callable
 import torch
 import torch.nn.functional as F
 
-from lanav.ops import backend, chunk_gated_delta_rule, fused_recurrent_gated_delta_rule, set_cpu_kernel
+from lanav.ops import chunk_gated_delta_rule, fused_recurrent_gated_delta_rule
+from lanav.ops.backend import using_cpu_kernel
 
 
 def _inputs(B, T, H, K, V, device, dtype, seed=0):
@@ -52,12 +53,8 @@ def _time_once(fn: Callable, args, device) -> float:
 def _with_cpu_kernel(mode: str, fn: Callable) -> Callable:
     """``fn`` run with ``chunk_gated_delta_rule``'s CPU form set to ``mode`` (then set back)."""
     def run(*args):
-        old = backend.cpu_kernel()
-        set_cpu_kernel(mode)
-        try:
+        with using_cpu_kernel(mode):
             return fn(*args)
-        finally:
-            set_cpu_kernel(old)
     return run
 
 

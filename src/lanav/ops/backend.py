@@ -10,6 +10,7 @@ of ``chunk_gated_delta_rule`` ("auto", "torch", "fused"; tests compare the two).
 from __future__ import annotations
 
 import logging
+from contextlib import contextmanager
 from functools import lru_cache
 
 logger = logging.getLogger("lanav.ops")
@@ -83,6 +84,17 @@ def set_cpu_kernel(mode: str) -> None:
 
 def cpu_kernel() -> str:
     return _cpu_kernel["mode"]
+
+
+@contextmanager
+def using_cpu_kernel(mode: str):
+    """``with using_cpu_kernel("fused"): ...``: ``set_cpu_kernel(mode)`` inside the block, the previous mode after."""
+    old = _cpu_kernel["mode"]
+    set_cpu_kernel(mode)
+    try:
+        yield
+    finally:
+        _cpu_kernel["mode"] = old
 
 
 def use_cpu_fused(q, v, memory_lean: bool = True) -> bool:

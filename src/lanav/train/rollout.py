@@ -99,10 +99,10 @@ class RolloutBuffer:
         """Rows ``idx`` of the stored inputs, [rows, T, ...], in the type the policy gave them."""
         # index_select, not v[idx], for index tensors: the same rows, ~3x faster for the cpu preset's [32, 32, 1553]
         # image features (advanced indexing goes element by element; measured 0.57 -> 0.18 ms per minibatch)
-        rows_of = isinstance(idx, Tensor) and idx.dim() == 1 and idx.dtype in (torch.long, torch.int)
-        take = ((lambda v: v.index_select(0, idx.to(v.device))) if rows_of
-                else (lambda v: v[idx]))
-        d = {k: take(v) for k, v in self.inputs.items()}
+        if isinstance(idx, Tensor) and idx.dim() == 1 and idx.dtype in (torch.long, torch.int):
+            d = {k: v.index_select(0, idx.to(v.device)) for k, v in self.inputs.items()}
+        else:
+            d = {k: v[idx] for k, v in self.inputs.items()}
         return d if self._inputs_type in (None, dict) else self._inputs_type(**d)
 
     def rows(self, idx: Tensor) -> dict[str, Any]:

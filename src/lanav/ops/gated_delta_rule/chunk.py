@@ -70,11 +70,11 @@ def chunk_gated_delta_rule(q: Tensor, k: Tensor, v: Tensor, g: Tensor | None, be
                          64 if chunk_size is None else chunk_size)
     if backend.use_cpu_fused(q, v, memory_lean):
         backend.record("chunk_gated_delta_rule", backend.CPU_FUSED)
-        kw = dict(scale=scale, initial_state=initial_state, episode_start=None)
         if cu is not None:
-            o, s = via_unpacked(_fused, q, k, v, g, beta, cu, kw)
+            o, s = via_unpacked(fused_cpu_gated_delta_rule, q, k, v, g, beta, cu,
+                                dict(scale=scale, initial_state=initial_state, episode_start=None))
         else:
-            o, s = _fused(q, k, v, g, beta, **dict(kw, episode_start=episode_start))
+            o, s = fused_cpu_gated_delta_rule(q, k, v, g, beta, scale, initial_state, episode_start)
         return o, (s if output_final_state else None)
     backend.record("chunk_gated_delta_rule", backend.TORCH)
     if chunk_size is None:
@@ -87,10 +87,6 @@ def chunk_gated_delta_rule(q: Tensor, k: Tensor, v: Tensor, g: Tensor | None, be
         o, s = _chunk_torch(q, k, v, g, beta, scale=scale, initial_state=initial_state, episode_start=episode_start,
                             chunk_size=chunk_size, memory_lean=memory_lean)
     return o, (s if output_final_state else None)
-
-
-def _fused(q, k, v, g, beta, scale, initial_state, episode_start):
-    return fused_cpu_gated_delta_rule(q, k, v, g, beta, scale, initial_state, episode_start)
 
 
 def auto_chunk_size(head_dim: int) -> int:
