@@ -91,4 +91,12 @@ def test_kernels_subcommand_passes_its_options(capsys):
     args = build_parser().parse_args(["bench", "kernels", "--T", "16", "--help"])
     assert args.argv == ["--T", "16", "--help"]
     rc = lanav_main(["bench", "kernels", "--B", "1", "--T", "16", "--H", "1", "--K", "8", "--V", "8", "--repeats", "1"])
-    assert rc == 0 and "lanav" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert rc == 0 and "lanav chunk" in out and "lanav cpu-fused" in out   # the CPU rows include the fused kernel
+
+
+def test_kernels_subcommand_rejects_bad_sizes(capsys):
+    with pytest.raises(SystemExit) as exc:
+        lanav_main(["bench", "kernels", "--K", "-1"])
+    assert exc.value.code == 2
+    assert "--K must be a positive integer, got -1" in capsys.readouterr().err

@@ -198,6 +198,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--memory", action="store_true",
                     help="peak memory (subprocess ru_maxrss) of fwd+bwd, memory-lean vs plain graph, instead of time")
     a = ap.parse_args(argv)
+    for name in ("B", "T", "H", "K", "V", "repeats", "chunk_size", "threads"):
+        value = getattr(a, name)
+        if value is not None and value < 1:
+            ap.error(f"--{name.replace('_', '-')} must be a positive integer, got {value}")
     progress = lambda line: print(line, file=sys.stderr, flush=True)  # noqa: E731
     if a.memory:
         size = {n: (getattr(a, n) or m) for n, m in (("B", 32), ("T", 500), ("H", 16))}
