@@ -10,7 +10,7 @@ import pytest
 from lanav.config import load_config, to_dict
 from lanav.study import cli
 from lanav.study.config import StudyConfig, smoke_config
-from lanav.study.plan import base_config, budget, format_plan, run_config, runs_of, training_plan
+from lanav.study.plan import base_config, budget, format_plan, memory_steps, run_config, runs_of, training_plan
 
 
 def old_recipe(cfg: StudyConfig, backbone, seed, l=None, options=None, rollout=None, dagger=None, carry=True):
@@ -62,6 +62,8 @@ def test_plan_names_order_and_configs():
     assert run_config(cfg, plan["gru_l8_s0"], "/data/x").data.root == "/data/x"
     b = budget(cfg, plan)
     assert b["training_runs"] == len(plan) + 2
+    trained = sum((memory_steps(cfg) if r.step == "memory" else cfg.train_steps) + cfg.ppo_steps for r in plan.values())
+    assert b["training_env_steps"] == trained + 2 * cfg.transfer_finetune_steps     # fine-tunes: their own budget
 
 
 def test_plan_options_merge_into_the_presets_backbone_options():

@@ -65,8 +65,10 @@ class StudyConfig:
     context_l_test: tuple[int, ...] = (8, 32, 128, 500)
     context_episodes: int = 30            # per split, for each (policy, l_test)
     ablation_expand: int = 4              # E of the expanded variants (the paper: 4)
-    transfer_finetune_steps: int = 20_000
-    transfer_episodes: int = 40
+    # transfer: fine-tuning goes on in the checkpoint's last stage (PPO) on hssd-style homes; 100k steps are
+    # ~22 % of a run's 450k, as the paper's 60M HSSD steps are of its 250M (150M DAgger + 100M PPO)
+    transfer_finetune_steps: int = 100_000
+    transfer_episodes: int = 100
     trajectories: int = 4                 # paired maps
     video: bool = True
     steps: tuple[str, ...] = STEP_NAMES   # which steps to run
@@ -85,10 +87,10 @@ class StudyConfig:
             if badb:
                 raise ConfigError(f"config key {key!r}: unknown backbone(s) {badb}; known: {', '.join(BACKBONES)}")
         for key in ("jobs", "train_steps", "eval_episodes", "eval_num_envs", "context_episodes", "ablation_expand",
-                    "transfer_episodes"):
+                    "transfer_episodes", "transfer_finetune_steps"):
             if getattr(self, key) < 1:
                 raise ConfigError(f"config key {key!r} must be >= 1, got {getattr(self, key)!r}")
-        for key in ("ppo_steps", "transfer_finetune_steps", "trajectories"):
+        for key in ("ppo_steps", "trajectories"):
             if getattr(self, key) < 0:
                 raise ConfigError(f"config key {key!r} must be >= 0, got {getattr(self, key)!r}")
         for key in ("eval_max_steps", "memory_train_steps", "memory_episodes"):

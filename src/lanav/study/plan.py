@@ -118,7 +118,7 @@ def budget(cfg: StudyConfig, plan: dict[str, PlannedRun]) -> dict[str, int]:
     on = set(cfg.steps)
     runs = len(plan) + 2 * ("transfer" in on)
     steps = sum((memory_steps(cfg) if r.step == "memory" else cfg.train_steps) + cfg.ppo_steps for r in plan.values())
-    steps += 2 * ("transfer" in on) * (cfg.train_steps + cfg.ppo_steps)
+    steps += 2 * ("transfer" in on) * cfg.transfer_finetune_steps      # Transformer and WSLA, one stage each
     eps = 3 * cfg.eval_episodes * (len(cfg.backbones) * len(cfg.seeds) * ("eval_main" in on)
                                    + 2 * len(cfg.seeds) * ("ablation" in on))
     eps += 3 * (cfg.memory_episodes or 0) * (len(cfg.memory_l) + 2) * ("memory" in on)

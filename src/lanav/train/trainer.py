@@ -275,7 +275,9 @@ class Trainer:
                 self.ctx.broadcast_module(self.policy)
                 self.log.info(f"{stage}: initialised from {src}")
             elif stage == "ppo" and c.update == 0 and "dagger" not in cfg.stages[:c.stage]:
-                self.log.info("ppo: no DAgger stage before it and no ppo.init_from: fine-tuning starts from a random policy")
+                start = ("a random policy" if self.make_policy is default_make_policy
+                         else f"the weights {getattr(self.make_policy, '__name__', 'make_policy')} built")
+                self.log.info(f"ppo: no DAgger stage before it and no ppo.init_from: fine-tuning starts from {start}")
             while c.update < n_updates:
                 # a run resumed from a stage's last checkpoint with a larger total for that stage (training
                 # longer) goes on mid-segment: a segment starts there, as the docstring says
