@@ -67,12 +67,24 @@ def test_study_smoke_on_fakes(tmp_path):
     se = res["context"]["se"]
     assert {bb: {k: set(v) for k, v in c.items()} for bb, c in se.items()} == \
         {bb: {k: set(v) for k, v in c.items()} for bb, c in res["context"]["curves"].items()}
-    assert set(res["transfer"]) == {"zero_shot", "finetune"}
+    tr = res["transfer"]
+    assert set(tr) == {"zero_shot", "finetune", "paired", "setting"}
+    n_tr = tr["zero_shot"]["wsla"]["n"]
+    assert n_tr > 0 and all(tr[s][bb]["n"] == n_tr for s in ("zero_shot", "finetune") for bb in ("transformer", "wsla"))
+    for d in (*tr["paired"]["wsla-transformer"].values(), *tr["paired"]["finetune-zero_shot"].values()):
+        assert d["success"]["n"] == n_tr                     # paired on the same hssd episodes
+    sr = {s: {bb: tr[s][bb]["sr"] for bb in ("transformer", "wsla")} for s in ("zero_shot", "finetune")}
+    assert tr["paired"]["wsla-transformer"]["zero_shot"]["success"]["diff"] == \
+        pytest.approx(sr["zero_shot"]["wsla"] - sr["zero_shot"]["transformer"])
+    assert tr["paired"]["finetune-zero_shot"]["wsla"]["success"]["diff"] == \
+        pytest.approx(sr["finetune"]["wsla"] - sr["zero_shot"]["wsla"])
+    assert tr["setting"]["steps"] == cfg.transfer_finetune_steps and set(tr["setting"]["stages"]) == {"transformer", "wsla"}
     text = report.read_text()
     assert "Each seed alone" in report.read_text()
     assert "Paired differences, WSLA minus each backbone" in text and "WSLA - the Transformer SR over" in text
     assert "Each step of the ablation, paired" in text and "Paired by episode and seed" in text
     assert "Longer training context, paired by episode" in text
+    assert "fine-tuned - zero-shot, WSLA" in text and "WSLA - Transformer, zero-shot" in text
     for title in ("Table 1", "Distance-stratified", "Memory matters", "Context length", "WSLA ablation", "Efficiency",
                   "Transfer", "paper", "Expert (OVON teacher"):
         assert title in text, title

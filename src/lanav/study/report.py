@@ -320,8 +320,24 @@ def _section_trajectories(res: Mapping) -> list[str]:
 def _section_transfer(res: Mapping) -> list[str]:
     if "skipped" in res:
         return ["## Transfer to hssd-style homes", "", f"Skipped: {res['skipped']}.", ""]
-    ours = {s: {p: summary_from_json(v) for p, v in d.items()} for s, d in res.items()}
-    return ["## Transfer to hssd-style homes (val_seen of the hssd-style dataset)", "", hssd_table(ours), ""]
+    ours = {s: {p: summary_from_json(v) for p, v in res[s].items()} for s in ("zero_shot", "finetune")}
+    lines = ["## Transfer to hssd-style homes (val_seen of the hssd-style dataset)", ""]
+    st = res.get("setting")
+    if st:      # (a state written before the paired comparisons has neither)
+        how = "; ".join(f"{bb}: {' + '.join(s)}" for bb, s in st["stages"].items())
+        lines += [f"Seed {st['seed']}'s Transformer and WSLA, {st['episodes']} episodes of {st['split']}; fine-tuning: "
+                  f"{st['steps']:,} env steps on the hssd-style training homes, going on in the checkpoint's last stage "
+                  f"({how}), as the paper fine-tunes for 60M steps.", ""]
+    lines += [hssd_table(ours), ""]
+    if "paired" in res:
+        titles = {"zero_shot": "zero-shot", "finetune": "fine-tuned"}
+        rows = [[f"WSLA - Transformer, {titles[s]}", *(fmt_paired(d, m) for m in ("success", "spl")), str(d["success"]["n"])]
+                for s, d in res["paired"]["wsla-transformer"].items()]
+        rows += [[f"fine-tuned - zero-shot, {paper.TITLES.get(bb, bb)}", *(fmt_paired(d, m) for m in ("success", "spl")), str(d["success"]["n"])]
+                 for bb, d in res["paired"]["finetune-zero_shot"].items()]
+        lines += ["Paired by episode (points ± one standard error; * more than two from zero):", "",
+                  markdown_table(["A - B", "SR", "SPL", "pairs"], rows), ""]
+    return lines
 
 
 def write_report(state: Mapping[str, Any], out_dir: str | Path, html: bool = True, elapsed: float | None = None) -> Path:
