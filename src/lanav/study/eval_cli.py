@@ -63,7 +63,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="WSLA checkpoints: ablation table by their options (expand=1 / uniform / learned weights)")
     p.add_argument("--efficiency", action="store_true", help="params and FLOPs/action against l per backbone (no checkpoints needed)")
     p.add_argument("--finetune-steps", type=int, default=0,
-                   help="transfer: fine-tune each checkpoint on --style homes for this many steps, evaluate before and after")
+                   help="transfer: fine-tune each checkpoint on --style homes for this many steps of its last stage "
+                        "(PPO after the two-stage recipe), evaluate before and after")
     p.add_argument("--labels", default=None, help="comma-separated names for the checkpoints")
     p.add_argument("--out", default="eval_out", help="output folder")
     p.add_argument("--fresh", action="store_true", help="discard earlier per-episode results instead of resuming")
