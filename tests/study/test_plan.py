@@ -62,6 +62,13 @@ def test_plan_names_order_and_configs():
     assert run_config(cfg, plan["gru_l8_s0"], "/data/x").data.root == "/data/x"
     b = budget(cfg, plan)
     assert b["training_runs"] == len(plan) + 2
+    three = training_plan(replace(cfg, context_seeds=(0, 2, 5)))       # the sweep on other seeds: its runs only change
+    assert [n for n in three if three[n].step == "context"] == [f"wsla_l{l}_ctxrollout_s{s}" for l in (4, 8) for s in (0, 2, 5)]
+    assert {n: r for n, r in three.items() if r.step != "context"} == {n: r for n, r in plan.items() if r.step != "context"}
+    assert run_config(cfg, three["wsla_l4_ctxrollout_s5"]).seed == 5
+    b3 = budget(replace(cfg, context_seeds=(0, 2, 5)), three)
+    per_seed = 3 * cfg.context_episodes * len(cfg.context_l_test) * (len(cfg.context_l_train) + 1)
+    assert b3["eval_episodes"] - b["eval_episodes"] == 2 * per_seed and b3["training_runs"] == b["training_runs"] + 4
     trained = sum((memory_steps(cfg) if r.step == "memory" else cfg.train_steps) + cfg.ppo_steps for r in plan.values())
     assert b["training_env_steps"] == trained + 2 * cfg.transfer_finetune_steps     # fine-tunes: their own budget
 

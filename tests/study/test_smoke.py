@@ -33,7 +33,7 @@ def test_study_smoke_on_fakes(tmp_path):
     from dataclasses import replace
 
     cfg = replace(smoke_config(str(tmp_path / "s")), backbones=("transformer", "wsla"), trajectories=0,
-                  eval_max_steps=8, seeds=(0, 1), memory_seeds=(0, 1))
+                  eval_max_steps=8, seeds=(0, 1), memory_seeds=(0, 1), context_seeds=(0, 1))
     logs = []
     st = Study(cfg, make_train_env=train_env, env_factory=eval_env, datasets=fake_data(0), hssd_datasets=fake_data(10),
                log=logs.append)
@@ -63,7 +63,11 @@ def test_study_smoke_on_fakes(tmp_path):
     assert set(res["ablation"]["paired"]) == {"uniform-none", "learned-uniform", "learned-none"}
     for bb in ("transformer", "wsla"):     # l_train 8 - 4 at each l_test, over every split's episodes
         assert set(res["context"]["paired"][bb]) == {"2", "8"}
-        assert res["context"]["paired"][bb]["8"]["l_train"] == [4, 8] and res["context"]["paired"][bb]["8"]["success"]["n"] > 0
+        assert res["context"]["paired"][bb]["8"]["l_train"] == [4, 8]
+        # every (seed, episode) of every split is one pair: 2 seeds x 3 splits x context_episodes
+        assert res["context"]["paired"][bb]["8"]["success"]["n"] == 2 * 3 * cfg.context_episodes
+    assert res["context"]["seeds"] == [0, 1] and set(res["context"]["runs"]) == {
+        f"{bb}_l{l}_ctxrollout_s{s}" for bb in ("transformer", "wsla") for l in (4, 8) for s in (0, 1)}
     se = res["context"]["se"]
     assert {bb: {k: set(v) for k, v in c.items()} for bb, c in se.items()} == \
         {bb: {k: set(v) for k, v in c.items()} for bb, c in res["context"]["curves"].items()}
@@ -84,7 +88,7 @@ def test_study_smoke_on_fakes(tmp_path):
     assert "Paired differences, WSLA minus each backbone" in text and "WSLA - the Transformer SR over" in text
     assert "Each step of the ablation, paired" in text and "Paired by episode and seed" in text
     assert "Longer training context, paired by episode" in text
-    assert "fine-tuned - zero-shot, WSLA" in text and "WSLA - Transformer, zero-shot" in text
+    assert "fine-tuned - zero-shot, WSLA" in text and "the mean over seeds 0, 1" in text and "WSLA - Transformer, zero-shot" in text
     for title in ("Table 1", "Distance-stratified", "Memory matters", "Context length", "WSLA ablation", "Efficiency",
                   "Transfer", "paper", "Expert (OVON teacher"):
         assert title in text, title

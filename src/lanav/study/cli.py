@@ -33,6 +33,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--memory-steps", type=int, default=None,
                    help="DAgger env steps of each memory-matters run (default: --train-steps, as the other runs)")
     p.add_argument("--memory-seeds", default=None, help="comma-separated seeds of the memory runs (default: the first seed)")
+    p.add_argument("--context-seeds", default=None,
+                   help="comma-separated seeds of the context sweep's runs (default: the first seed)")
     p.add_argument("--memory-episodes", default=None,
                    help="evaluation episodes per split of the memory check: a number or 'all' (default: all)")
     p.add_argument("--ppo-steps", type=int, default=None, help="PPO env steps per training run after DAgger (default 300k; 0: DAgger only)")
@@ -73,6 +75,8 @@ def main(args: argparse.Namespace) -> int:
             kw["memory_train_steps"] = args.memory_steps
         if args.memory_seeds:
             kw["memory_seeds"] = tuple(int(s) for s in args.memory_seeds.split(","))
+        if args.context_seeds:
+            kw["context_seeds"] = tuple(int(s) for s in args.context_seeds.split(","))
         if args.memory_episodes is not None:
             kw["memory_episodes"] = None if args.memory_episodes == "all" else int(args.memory_episodes)
         if args.ppo_steps is not None:

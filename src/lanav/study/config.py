@@ -64,6 +64,10 @@ class StudyConfig:
     context_l_train: tuple[int, ...] = (16, 64)     # in addition to the preset's l (own runs: restarted context)
     context_l_test: tuple[int, ...] = (8, 32, 128, 500)
     context_episodes: int = 30            # per split, for each (policy, l_test)
+    # seeds of the context sweep's runs; None: the first of ``seeds`` (each seed costs one run per backbone
+    # and l_train: 6 with the defaults); several: each curve point is the mean over seeds, the l_train
+    # differences are paired by (seed, episode)
+    context_seeds: tuple[int, ...] | None = None
     ablation_expand: int = 4              # E of the expanded variants (the paper: 4)
     # transfer: fine-tuning goes on in the checkpoint's last stage (PPO) on hssd-style homes; 100k steps are
     # ~22 % of a run's 450k, as the paper's 60M HSSD steps are of its 250M (150M DAgger + 100M PPO)
@@ -82,6 +86,8 @@ class StudyConfig:
             raise ConfigError(f"config key 'steps': unknown study step(s) {bad}; steps: {', '.join(STEP_NAMES)}")
         if not self.seeds:
             raise ConfigError("config key 'seeds': the study needs at least one seed, got ()")
+        if self.context_seeds is not None and not self.context_seeds:
+            raise ConfigError("config key 'context_seeds': at least one seed, or null for the first of 'seeds'; got ()")
         for key in ("backbones", "context_backbones"):
             badb = [b for b in getattr(self, key) if b not in BACKBONES]
             if badb:

@@ -47,6 +47,14 @@ def memory_seeds(cfg: StudyConfig) -> tuple[int, ...]:
     return tuple(cfg.seeds[:1] if cfg.memory_seeds is None else cfg.memory_seeds)
 
 
+def context_seeds(cfg: StudyConfig) -> tuple[int, ...]:
+    return tuple(cfg.seeds[:1] if cfg.context_seeds is None else cfg.context_seeds)
+
+
+def context_run_name(backbone: str, l: int, seed: int) -> str:
+    return f"{backbone}_l{int(l)}_ctxrollout_s{int(seed)}"
+
+
 def ablation_variants(cfg: StudyConfig) -> dict[str, dict[str, Any]]:
     """WSLA's ablated variants: name -> backbone options (the learned-weight variant is the main runs)."""
     return {"none": {"expand": 1}, "uniform": {"expand": cfg.ablation_expand, "weighting": "uniform"}}
@@ -82,13 +90,13 @@ def training_plan(cfg: StudyConfig, base: Config | None = None) -> dict[str, Pla
                     "memory", {"backbone": "transformer", "seed": s, "l": l},
                     _run("transformer", s, l, f"rollout.length={rl}", f"dagger.total_steps={n}"))
     if "context" in on:
-        s = cfg.seeds[0]
         for bb in cfg.context_backbones:
             # Fig. 3's l_train is the training context: every run of the sweep (the preset's l too, so not
             # the main runs) restarts it at every rollout (rollout.carry_state false, README "Training context")
             for l in sorted(set(cfg.context_l_train) | {main_l}):
-                plan[f"{bb}_l{l}_ctxrollout_s{s}"] = PlannedRun("context", {"backbone": bb, "seed": s, "l": l},
-                                                                _run(bb, s, l, "rollout.carry_state=false"))
+                for s in context_seeds(cfg):
+                    plan[context_run_name(bb, l, s)] = PlannedRun("context", {"backbone": bb, "seed": s, "l": l},
+                                                                  _run(bb, s, l, "rollout.carry_state=false"))
     if "ablation" in on:
         for v, o in ablation_variants(cfg).items():
             for s in cfg.seeds:
@@ -123,7 +131,7 @@ def budget(cfg: StudyConfig, plan: dict[str, PlannedRun]) -> dict[str, int]:
                                    + 2 * len(cfg.seeds) * ("ablation" in on))
     eps += 3 * (cfg.memory_episodes or 0) * (len(cfg.memory_l) + 2) * ("memory" in on)
     eps += 3 * cfg.context_episodes * len(cfg.context_backbones) * (len(cfg.context_l_train) + 1) \
-        * len(cfg.context_l_test) * ("context" in on)
+        * len(cfg.context_l_test) * len(context_seeds(cfg)) * ("context" in on)
     eps += 4 * cfg.transfer_episodes * ("transfer" in on)
     return {"training_runs": runs, "training_env_steps": steps, "eval_episodes": eps}
 

@@ -245,8 +245,14 @@ def _section_context(res: Mapping) -> list[str]:
             "state over the last l_test tokens (lanav.eval.context). l_test at or above the episode cap changes nothing. "
             + _context_training_text(res), "",
             f"Each point: SR ± one standard error (of the episodes' successes) over {res.get('episodes_per_split', '?')} "
-            f"episodes per split, seed {', '.join(str(s) for s in res.get('seeds', [])) or '?'} only.", "",
+            f"episodes per split, {_seeds_text(res.get('seeds', []))}.", "",
             res["table"], "", "![context scaling](context_scaling.png)", ""] + _context_paired(res.get("paired") or {})
+
+
+def _seeds_text(seeds) -> str:
+    if len(seeds) == 1:
+        return f"seed {seeds[0]} only"
+    return f"the mean over seeds {', '.join(str(s) for s in seeds)}" if seeds else "seeds not recorded"
 
 
 def _context_paired(paired: Mapping) -> list[str]:
