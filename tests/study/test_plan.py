@@ -107,6 +107,9 @@ def test_lanav_study_plan_prints_and_trains_nothing(tmp_path, capsys):
     (["jobs=0"], "config key 'jobs' must be >= 1"),
     (["model.d_mode=3"], "unknown config key 'model.d_mode'"),
     (["steps=[train_main, bogus]"], "unknown study step"),
+    (["--context-seeds", "0,x"], "--context-seeds expects comma-separated integers (e.g. 0,1,2), got '0,x'"),
+    (["--memory-seeds", "1;2"], "--memory-seeds expects comma-separated integers (e.g. 0,1,2), got '1;2'"),
+    (["--seeds", "0,,1"], "--seeds expects comma-separated integers"),
 ])
 def test_lanav_study_bad_words_are_one_line_errors(tmp_path, capsys, words, message):
     assert cli.main(cli_args(["--plan", "--out", str(tmp_path / "s"), *words])) == 2

@@ -50,6 +50,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="study options (train_steps=5000, seeds=[0,1]) or training overrides for every run (model.d_model=128)")
 
 
+def _seeds(flag: str, text: str) -> tuple[int, ...]:
+    """``--seeds 0,1,2`` -> (0, 1, 2); ValueError naming ``flag`` for anything but comma-separated integers."""
+    try:
+        return tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise ValueError(f"{flag} expects comma-separated integers (e.g. 0,1,2), got {text!r}") from None
+
+
 def main(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
@@ -68,15 +76,15 @@ def main(args: argparse.Namespace) -> int:
         if args.backbones:
             kw["backbones"] = tuple(b.strip() for b in args.backbones.split(",") if b.strip())
         if args.seeds:
-            kw["seeds"] = tuple(int(s) for s in args.seeds.split(","))
+            kw["seeds"] = _seeds("--seeds", args.seeds)
         if args.train_steps is not None:
             kw["train_steps"] = args.train_steps
         if args.memory_steps is not None:
             kw["memory_train_steps"] = args.memory_steps
         if args.memory_seeds:
-            kw["memory_seeds"] = tuple(int(s) for s in args.memory_seeds.split(","))
+            kw["memory_seeds"] = _seeds("--memory-seeds", args.memory_seeds)
         if args.context_seeds:
-            kw["context_seeds"] = tuple(int(s) for s in args.context_seeds.split(","))
+            kw["context_seeds"] = _seeds("--context-seeds", args.context_seeds)
         if args.memory_episodes is not None:
             kw["memory_episodes"] = None if args.memory_episodes == "all" else int(args.memory_episodes)
         if args.ppo_steps is not None:

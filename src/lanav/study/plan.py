@@ -43,12 +43,16 @@ def memory_steps(cfg: StudyConfig) -> int:
     return int(cfg.train_steps if cfg.memory_train_steps is None else cfg.memory_train_steps)
 
 
+def _or_first_seed(cfg: StudyConfig, seeds: tuple[int, ...] | None) -> tuple[int, ...]:
+    return tuple(cfg.seeds[:1] if seeds is None else seeds)
+
+
 def memory_seeds(cfg: StudyConfig) -> tuple[int, ...]:
-    return tuple(cfg.seeds[:1] if cfg.memory_seeds is None else cfg.memory_seeds)
+    return _or_first_seed(cfg, cfg.memory_seeds)
 
 
 def context_seeds(cfg: StudyConfig) -> tuple[int, ...]:
-    return tuple(cfg.seeds[:1] if cfg.context_seeds is None else cfg.context_seeds)
+    return _or_first_seed(cfg, cfg.context_seeds)
 
 
 def context_run_name(backbone: str, l: int, seed: int) -> str:

@@ -337,10 +337,10 @@ def _section_transfer(res: Mapping) -> list[str]:
     lines += [hssd_table(ours), ""]
     if "paired" in res:
         titles = {"zero_shot": "zero-shot", "finetune": "fine-tuned"}
-        rows = [[f"WSLA - Transformer, {titles[s]}", *(fmt_paired(d, m) for m in ("success", "spl")), str(d["success"]["n"])]
-                for s, d in res["paired"]["wsla-transformer"].items()]
-        rows += [[f"fine-tuned - zero-shot, {paper.TITLES.get(bb, bb)}", *(fmt_paired(d, m) for m in ("success", "spl")), str(d["success"]["n"])]
-                 for bb, d in res["paired"]["finetune-zero_shot"].items()]
+        labelled = [(f"WSLA - Transformer, {titles[s]}", d) for s, d in res["paired"]["wsla-transformer"].items()]
+        labelled += [(f"fine-tuned - zero-shot, {paper.TITLES.get(bb, bb)}", d)
+                     for bb, d in res["paired"]["finetune-zero_shot"].items()]
+        rows = [[label, fmt_paired(d, "success"), fmt_paired(d, "spl"), str(d["success"]["n"])] for label, d in labelled]
         lines += ["Paired by episode (points ± one standard error; * more than two from zero):", "",
                   markdown_table(["A - B", "SR", "SPL", "pairs"], rows), ""]
     return lines

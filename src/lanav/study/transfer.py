@@ -23,6 +23,15 @@ from lanav.eval.loading import load_config as checkpoint_config
 from lanav.train.trainer import Trainer
 
 
+DONE_FILE = "finetune_done.json"     # in a fine-tune's folder once it finished: what it ran
+
+
+def finetune_record(out_dir: str | Path) -> dict | None:
+    """A finished fine-tune's record {"from", "steps", "stages", "style"} (None: not finished)."""
+    done = Path(out_dir) / DONE_FILE
+    return json.loads(done.read_text()) if done.exists() else None
+
+
 def finetune_config(base_cfg: Any, checkpoint: str | Path, out_dir: str | Path, steps: int,
                     stages: Sequence[str] | None = None, style: str = "hssd", seed: int | None = None,
                     dataset_root: str | None = None) -> Any:
@@ -53,9 +62,8 @@ def finetune(checkpoint: str | Path, out_dir: str | Path, steps: int, stages: Se
     """Fine-tune ``checkpoint`` on ``style`` homes (see the module docstring); returns the new run's
     checkpoint root. Resumable; a finished fine-tune is returned as it is."""
     out_dir = Path(out_dir)
-    done = out_dir / "finetune_done.json"
     root = out_dir / "checkpoints"
-    if done.exists():
+    if finetune_record(out_dir) is not None:
         return root
     src = resolve_checkpoint(checkpoint)
     cfg = finetune_config(checkpoint_config(src), src, out_dir, steps, stages, style, dataset_root=dataset_root)
@@ -67,5 +75,5 @@ def finetune(checkpoint: str | Path, out_dir: str | Path, steps: int, stages: Se
         trainer.run(resume=(root / "latest.json").exists())
     finally:
         trainer.close()
-    done.write_text(json.dumps({"from": str(src), "steps": steps, "stages": cfg.stages, "style": style}))
+    (out_dir / DONE_FILE).write_text(json.dumps({"from": str(src), "steps": steps, "stages": cfg.stages, "style": style}))
     return root

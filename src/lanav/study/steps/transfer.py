@@ -7,12 +7,10 @@ and fine-tuned - zero-shot for each policy (what the fine-tuning bought)."""
 
 from __future__ import annotations
 
-import json
-
 from lanav.eval.metrics import paired_episodes
 from lanav.study import evaluations as ev
 from lanav.study.context import StudyContext
-from lanav.study.transfer import finetune
+from lanav.study.transfer import finetune, finetune_record
 
 SPLIT = "val_seen"
 
@@ -31,7 +29,7 @@ def run(ctx: StudyContext) -> dict:
         ctx.log(f"transfer: fine-tune {name} on hssd homes for {ctx.cfg.transfer_finetune_steps} steps")
         root = finetune(ck, ft_dir, ctx.cfg.transfer_finetune_steps, make_env=ctx.make_train_env,
                         dataset_root=ctx.dataset_root("hssd"))
-        stages[bb] = json.loads((ft_dir / "finetune_done.json").read_text())["stages"]
+        stages[bb] = finetune_record(ft_dir)["stages"]
         evals["finetune"][bb] = ev.evaluate(ctx, str(root), opts, f"{name}_hssd-ft", hssd=True)
     recs = {s: {bb: e.records[SPLIT] for bb, e in d.items()} for s, d in evals.items()}
     out: dict = {s: {bb: e.summaries[SPLIT].to_json() for bb, e in d.items()} for s, d in evals.items()}
