@@ -99,6 +99,9 @@ def test_cli_errors(tmp_path, capsys):
     assert "share a backbone" in capsys.readouterr().err
     assert eval_cli.main(_args(argv=[str(a), "--episodes", "0"])) == 2
     assert "--episodes" in capsys.readouterr().err
+    assert eval_cli.main(_args(argv=[str(a), "--finetune-steps", "-5", "--out", str(tmp_path / "ev")])) == 2
+    assert "--finetune-steps must be >= 0 (0: no fine-tuning), got -5" in capsys.readouterr().err
+    assert not (tmp_path / "ev").exists()           # refused before any episode ran
     tiny_checkpoint(tmp_path / "nocfg", config=False)
     assert eval_cli.main(_args(argv=[str(tmp_path / "nocfg"), "--seeds"])) == 2
     assert "no config" in capsys.readouterr().err

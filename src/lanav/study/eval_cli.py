@@ -116,6 +116,8 @@ def main(args: argparse.Namespace) -> int:
         l_tests = [int(x) for x in args.l_test.split(",")] if args.l_test else []
         if any(l < 1 for l in l_tests):
             raise ValueError(f"--l-test values must be positive, got {args.l_test}")
+        if args.finetune_steps < 0:      # refused before any evaluation runs (0: no fine-tuning)
+            raise ValueError(f"--finetune-steps must be >= 0 (0: no fine-tuning), got {args.finetune_steps}")
         splits = validate_splits(args.splits.split(","))
         n_ep = parse_episodes(args.episodes)
         labels = args.labels.split(",") if args.labels else [None] * len(args.checkpoints)
