@@ -61,7 +61,7 @@ def test_plan_names_order_and_configs():
     assert set(runs_of(plan, "context")) == {"wsla_l4_ctxrollout_s0", "wsla_l8_ctxrollout_s0"}
     assert run_config(cfg, plan["gru_l8_s0"], "/data/x").data.root == "/data/x"
     b = budget(cfg, plan)
-    assert b["training_runs"] == len(plan) + 2
+    assert b["training_runs"] == len(plan) + 2 * len(cfg.seeds)        # + each seed's two transfer fine-tunes
     three = training_plan(replace(cfg, context_seeds=(0, 2, 5)))       # the sweep on other seeds: its runs only change
     assert [n for n in three if three[n].step == "context"] == [f"wsla_l{l}_ctxrollout_s{s}" for l in (4, 8) for s in (0, 2, 5)]
     assert {n: r for n, r in three.items() if r.step != "context"} == {n: r for n, r in plan.items() if r.step != "context"}
@@ -70,7 +70,12 @@ def test_plan_names_order_and_configs():
     per_seed = 3 * cfg.context_episodes * len(cfg.context_l_test) * (len(cfg.context_l_train) + 1)
     assert b3["eval_episodes"] - b["eval_episodes"] == 2 * per_seed and b3["training_runs"] == b["training_runs"] + 4
     trained = sum((memory_steps(cfg) if r.step == "memory" else cfg.train_steps) + cfg.ppo_steps for r in plan.values())
-    assert b["training_env_steps"] == trained + 2 * cfg.transfer_finetune_steps     # fine-tunes: their own budget
+    assert b["training_env_steps"] == trained + 4 * cfg.transfer_finetune_steps     # fine-tunes: their own budget
+    # the transfer fine-tunes every seed's pair unless told which (the same plan: only the transfer counts)
+    two, first = (budget(replace(cfg, seeds=(0, 1), transfer_seeds=t), plan) for t in (None, (1,)))
+    assert two["training_runs"] == first["training_runs"] + 2 == b["training_runs"]
+    assert two["training_env_steps"] == first["training_env_steps"] + 2 * cfg.transfer_finetune_steps
+    assert two["eval_episodes"] - first["eval_episodes"] == 4 * cfg.transfer_episodes
 
 
 def test_plan_options_merge_into_the_presets_backbone_options():
@@ -108,6 +113,8 @@ def test_lanav_study_plan_prints_and_trains_nothing(tmp_path, capsys):
     (["model.d_mode=3"], "unknown config key 'model.d_mode'"),
     (["steps=[train_main, bogus]"], "unknown study step"),
     (["--context-seeds", "0,x"], "--context-seeds expects comma-separated integers (e.g. 0,1,2), got '0,x'"),
+    (["--transfer-seeds", "0 1"], "--transfer-seeds expects comma-separated integers (e.g. 0,1,2), got '0 1'"),
+    (["--seeds", "0,1", "--transfer-seeds", "2"], "config key 'transfer_seeds': the transfer fine-tunes the main runs"),
     (["--memory-seeds", "1;2"], "--memory-seeds expects comma-separated integers (e.g. 0,1,2), got '1;2'"),
     (["--seeds", "0,,1"], "--seeds expects comma-separated integers"),
 ])

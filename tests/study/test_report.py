@@ -196,3 +196,29 @@ def test_paired_cells_star_what_is_two_standard_errors_away():
     row = {"all": m, "splits": {"val_seen": m}, "seeds": {"0": m}}
     t = paired_table({"WSLA - X": row}, PAIRED_SPLIT_COLUMNS, {"WSLA - X": 6.3})
     assert "| WSLA - X | +1.0 ± 0.4* | - | - | +1.0 ± 0.4* | -1.0 ± 1.0 | +0.0 ± 1.0 | 10 | 0: +1.0 ± 0.4* | +6.3 |" in t
+
+
+def test_transfer_section_renders_states_of_every_version():
+    """States written before the paired comparisons (no setting), with one seed (setting.seed, stages by
+    backbone) and with several seeds (setting.seeds, stages by seed, per-seed pairs) all render."""
+    from lanav.study.report import _section_transfer
+
+    summ = {"n": 4, "sr": 50.0, "spl": 20.0, "soft_spl": 30.0, "distance_to_goal": 1.0, "num_steps": 40.0}
+    base = {s: {"transformer": summ, "wsla": summ} for s in ("zero_shot", "finetune")}
+    d = {m: {"diff": 25.0, "se": 10.0, "n": 4} for m in ("success", "spl", "soft_spl")}
+    paired = {"wsla-transformer": {"zero_shot": d, "finetune": d}, "finetune-zero_shot": {"transformer": d, "wsla": d}}
+    old = "\n".join(_section_transfer(base))
+    assert "| Zero-shot | Transformer | 50.00" in old and "Paired by" not in old
+    one = "\n".join(_section_transfer({**base, "paired": paired, "setting": {
+        "seed": 0, "steps": 100, "episodes": 4, "split": "val_seen", "stages": {"transformer": ["ppo"], "wsla": ["ppo"]}}}))
+    assert "Seed 0's Transformer and WSLA, 4 episodes" in one and "(transformer: ppo; wsla: ppo)" in one
+    assert "Paired by episode" in one and "| WSLA - Transformer, zero-shot | +25.0 ± 10.0* |" in one
+    assert "SR, seeds" not in one
+    d2 = {**d, "success": {"diff": 10.0, "se": 10.0, "n": 4}}
+    two = "\n".join(_section_transfer({**base, "paired": paired, "setting": {
+        "seeds": [0, 2], "steps": 100, "episodes": 4, "split": "val_seen",
+        "stages": {"0": {"transformer": ["ppo"], "wsla": ["ppo"]}, "2": {"transformer": ["ppo"], "wsla": ["ppo"]}}},
+        "paired_seeds": {k: {kk: {"0": d, "2": d2} for kk in v} for k, v in paired.items()}}))
+    assert "Seeds 0, 2: each seed's Transformer and WSLA" in two and "(transformer: ppo; wsla: ppo)" in two
+    assert "Paired by (seed, episode)" in two and "SR, seeds 0 / 2" in two
+    assert "| fine-tuned - zero-shot, WSLA | +25.0 ± 10.0* | +25.0 ± 10.0* | 4 | +25.0 ± 10.0* / +10.0 ± 10.0 |" in two

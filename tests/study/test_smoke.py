@@ -33,7 +33,7 @@ def test_study_smoke_on_fakes(tmp_path):
     from dataclasses import replace
 
     cfg = replace(smoke_config(str(tmp_path / "s")), backbones=("transformer", "wsla"), trajectories=0,
-                  eval_max_steps=8, seeds=(0, 1), memory_seeds=(0, 1), context_seeds=(0, 1))
+                  eval_max_steps=8, seeds=(0, 1), memory_seeds=(0, 1), context_seeds=(0, 1))     # transfer_seeds: every seed
     logs = []
     st = Study(cfg, make_train_env=train_env, env_factory=eval_env, datasets=fake_data(0), hssd_datasets=fake_data(10),
                log=logs.append)
@@ -72,23 +72,38 @@ def test_study_smoke_on_fakes(tmp_path):
     assert {bb: {k: set(v) for k, v in c.items()} for bb, c in se.items()} == \
         {bb: {k: set(v) for k, v in c.items()} for bb, c in res["context"]["curves"].items()}
     tr = res["transfer"]
-    assert set(tr) == {"zero_shot", "finetune", "paired", "setting"}
-    n_tr = tr["zero_shot"]["wsla"]["n"]
-    assert n_tr > 0 and all(tr[s][bb]["n"] == n_tr for s in ("zero_shot", "finetune") for bb in ("transformer", "wsla"))
-    for d in (*tr["paired"]["wsla-transformer"].values(), *tr["paired"]["finetune-zero_shot"].values()):
-        assert d["success"]["n"] == n_tr                     # paired on the same hssd episodes
-    sr = {s: {bb: tr[s][bb]["sr"] for bb in ("transformer", "wsla")} for s in ("zero_shot", "finetune")}
-    assert tr["paired"]["wsla-transformer"]["zero_shot"]["success"]["diff"] == \
-        pytest.approx(sr["zero_shot"]["wsla"] - sr["zero_shot"]["transformer"])
-    assert tr["paired"]["finetune-zero_shot"]["wsla"]["success"]["diff"] == \
-        pytest.approx(sr["finetune"]["wsla"] - sr["zero_shot"]["wsla"])
-    assert tr["setting"]["steps"] == cfg.transfer_finetune_steps and set(tr["setting"]["stages"]) == {"transformer", "wsla"}
+    assert set(tr) == {"zero_shot", "finetune", "per_seed", "paired", "paired_seeds", "setting"}
+    assert tr["setting"]["seeds"] == [0, 1] and set(tr["per_seed"]) == {"0", "1"}
+    n_tr = tr["per_seed"]["0"]["zero_shot"]["wsla"]["n"]
+    assert n_tr > 0 and all(tr["per_seed"][seed][s][bb]["n"] == n_tr for seed in ("0", "1")
+                            for s in ("zero_shot", "finetune") for bb in ("transformer", "wsla"))
+    for s in ("zero_shot", "finetune"):              # the table's rates pool the seeds: the mean over seeds
+        for bb in ("transformer", "wsla"):
+            assert tr[s][bb]["n"] == 2 * n_tr
+            assert tr[s][bb]["sr"] == pytest.approx(sum(tr["per_seed"][x][s][bb]["sr"] for x in ("0", "1")) / 2)
+    every = [*tr["paired"]["wsla-transformer"].items(), *tr["paired"]["finetune-zero_shot"].items()]
+    for kind in ("wsla-transformer", "finetune-zero_shot"):
+        for key, d in tr["paired"][kind].items():   # every (seed, episode) on the same hssd episodes is one pair
+            assert d["success"]["n"] == 2 * n_tr
+            per = tr["paired_seeds"][kind][key]
+            assert set(per) == {"0", "1"} and all(p["success"]["n"] == n_tr for p in per.values())
+            assert d["success"]["diff"] == pytest.approx(sum(p["success"]["diff"] for p in per.values()) / 2)
+    assert len(every) == 4
+    ps = tr["per_seed"]["1"]
+    assert tr["paired_seeds"]["wsla-transformer"]["zero_shot"]["1"]["success"]["diff"] == \
+        pytest.approx(ps["zero_shot"]["wsla"]["sr"] - ps["zero_shot"]["transformer"]["sr"])
+    assert tr["paired_seeds"]["finetune-zero_shot"]["wsla"]["1"]["success"]["diff"] == \
+        pytest.approx(ps["finetune"]["wsla"]["sr"] - ps["zero_shot"]["wsla"]["sr"])
+    assert tr["setting"]["steps"] == cfg.transfer_finetune_steps
+    assert {seed: set(v) for seed, v in tr["setting"]["stages"].items()} == {"0": {"transformer", "wsla"},
+                                                                             "1": {"transformer", "wsla"}}
     text = report.read_text()
     assert "Each seed alone" in report.read_text()
     assert "Paired differences, WSLA minus each backbone" in text and "WSLA - the Transformer SR over" in text
     assert "Each step of the ablation, paired" in text and "Paired by episode and seed" in text
     assert "Longer training context, paired by episode" in text
     assert "fine-tuned - zero-shot, WSLA" in text and "the mean over seeds 0, 1" in text and "WSLA - Transformer, zero-shot" in text
+    assert "Seeds 0, 1: each seed's Transformer and WSLA" in text and "SR, seeds 0 / 1" in text
     for title in ("Table 1", "Distance-stratified", "Memory matters", "Context length", "WSLA ablation", "Efficiency",
                   "Transfer", "paper", "Expert (OVON teacher"):
         assert title in text, title

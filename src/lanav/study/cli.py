@@ -35,6 +35,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--memory-seeds", default=None, help="comma-separated seeds of the memory runs (default: the first seed)")
     p.add_argument("--context-seeds", default=None,
                    help="comma-separated seeds of the context sweep's runs (default: the first seed)")
+    p.add_argument("--transfer-seeds", default=None,
+                   help="comma-separated seeds whose main Transformer and WSLA runs the transfer step fine-tunes "
+                        "(default: every seed)")
     p.add_argument("--memory-episodes", default=None,
                    help="evaluation episodes per split of the memory check: a number or 'all' (default: all)")
     p.add_argument("--ppo-steps", type=int, default=None, help="PPO env steps per training run after DAgger (default 300k; 0: DAgger only)")
@@ -85,6 +88,8 @@ def main(args: argparse.Namespace) -> int:
             kw["memory_seeds"] = _seeds("--memory-seeds", args.memory_seeds)
         if args.context_seeds:
             kw["context_seeds"] = _seeds("--context-seeds", args.context_seeds)
+        if args.transfer_seeds:
+            kw["transfer_seeds"] = _seeds("--transfer-seeds", args.transfer_seeds)
         if args.memory_episodes is not None:
             kw["memory_episodes"] = None if args.memory_episodes == "all" else int(args.memory_episodes)
         if args.ppo_steps is not None:

@@ -73,6 +73,9 @@ class StudyConfig:
     # ~22 % of a run's 450k, as the paper's 60M HSSD steps are of its 250M (150M DAgger + 100M PPO)
     transfer_finetune_steps: int = 100_000
     transfer_episodes: int = 100
+    # seeds whose main Transformer and WSLA runs are fine-tuned (each seed: two fine-tunes, ~22 % of a run
+    # each); None: every one of ``seeds`` (the table pools them, the differences are paired by (seed, episode))
+    transfer_seeds: tuple[int, ...] | None = None
     trajectories: int = 4                 # paired maps
     video: bool = True
     steps: tuple[str, ...] = STEP_NAMES   # which steps to run
@@ -88,6 +91,13 @@ class StudyConfig:
             raise ConfigError("config key 'seeds': the study needs at least one seed, got ()")
         if self.context_seeds is not None and not self.context_seeds:
             raise ConfigError("config key 'context_seeds': at least one seed, or null for the first of 'seeds'; got ()")
+        if self.transfer_seeds is not None:
+            if not self.transfer_seeds:
+                raise ConfigError("config key 'transfer_seeds': at least one seed, or null for all of 'seeds'; got ()")
+            outside = [x for x in self.transfer_seeds if x not in self.seeds]
+            if outside:
+                raise ConfigError(f"config key 'transfer_seeds': the transfer fine-tunes the main runs, so each seed must "
+                                  f"be one of 'seeds' {list(self.seeds)}; got {outside} outside them")
         for key in ("backbones", "context_backbones"):
             badb = [b for b in getattr(self, key) if b not in BACKBONES]
             if badb:

@@ -55,6 +55,11 @@ def context_seeds(cfg: StudyConfig) -> tuple[int, ...]:
     return _or_first_seed(cfg, cfg.context_seeds)
 
 
+def transfer_seeds(cfg: StudyConfig) -> tuple[int, ...]:
+    """The seeds whose main runs the transfer step fine-tunes (None: all of the study's seeds)."""
+    return tuple(cfg.seeds if cfg.transfer_seeds is None else cfg.transfer_seeds)
+
+
 def context_run_name(backbone: str, l: int, seed: int) -> str:
     return f"{backbone}_l{int(l)}_ctxrollout_s{int(seed)}"
 
@@ -128,15 +133,16 @@ def budget(cfg: StudyConfig, plan: dict[str, PlannedRun]) -> dict[str, int]:
     """How many training runs and evaluation episodes the selected steps need (an upper bound; the
     memory check on whole splits is not counted in ``eval_episodes``)."""
     on = set(cfg.steps)
-    runs = len(plan) + 2 * ("transfer" in on)
+    tr = 2 * len(transfer_seeds(cfg)) * ("transfer" in on)     # Transformer and WSLA of each transfer seed
+    runs = len(plan) + tr
     steps = sum((memory_steps(cfg) if r.step == "memory" else cfg.train_steps) + cfg.ppo_steps for r in plan.values())
-    steps += 2 * ("transfer" in on) * cfg.transfer_finetune_steps      # Transformer and WSLA, one stage each
+    steps += tr * cfg.transfer_finetune_steps          # one stage each
     eps = 3 * cfg.eval_episodes * (len(cfg.backbones) * len(cfg.seeds) * ("eval_main" in on)
                                    + 2 * len(cfg.seeds) * ("ablation" in on))
     eps += 3 * (cfg.memory_episodes or 0) * (len(cfg.memory_l) + 2) * ("memory" in on)
     eps += 3 * cfg.context_episodes * len(cfg.context_backbones) * (len(cfg.context_l_train) + 1) \
         * len(cfg.context_l_test) * len(context_seeds(cfg)) * ("context" in on)
-    eps += 4 * cfg.transfer_episodes * ("transfer" in on)
+    eps += 2 * tr * cfg.transfer_episodes              # zero-shot and fine-tuned
     return {"training_runs": runs, "training_env_steps": steps, "eval_episodes": eps}
 
 

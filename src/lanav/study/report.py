@@ -329,20 +329,36 @@ def _section_transfer(res: Mapping) -> list[str]:
     ours = {s: {p: summary_from_json(v) for p, v in res[s].items()} for s in ("zero_shot", "finetune")}
     lines = ["## Transfer to hssd-style homes (val_seen of the hssd-style dataset)", ""]
     st = res.get("setting")
+    seeds = [str(s) for s in st.get("seeds", [st.get("seed")])] if st else []
     if st:      # (a state written before the paired comparisons has neither)
-        how = "; ".join(f"{bb}: {' + '.join(s)}" for bb, s in st["stages"].items())
-        lines += [f"Seed {st['seed']}'s Transformer and WSLA, {st['episodes']} episodes of {st['split']}; fine-tuning: "
+        per_bb: dict[str, set[str]] = {}     # stages by backbone (a state of several seeds holds them per seed)
+        for k, v in st["stages"].items():
+            for bb, s in (v.items() if isinstance(v, Mapping) else [(k, v)]):
+                per_bb.setdefault(bb, set()).add(" + ".join(s))
+        how = "; ".join(f"{bb}: {' / '.join(sorted(s))}" for bb, s in per_bb.items())
+        whose = f"Seed {seeds[0]}'s" if len(seeds) == 1 else f"Seeds {', '.join(seeds)}: each seed's"
+        lines += [f"{whose} Transformer and WSLA, {st['episodes']} episodes of {st['split']}; fine-tuning: "
                   f"{st['steps']:,} env steps on the hssd-style training homes, going on in the checkpoint's last stage "
-                  f"({how}), as the paper fine-tunes for 60M steps.", ""]
+                  f"({how}), as the paper fine-tunes for 60M steps."
+                  + (" Rates pool the seeds (each ran the same episodes: the mean over seeds)." if len(seeds) > 1 else ""),
+                  ""]
     lines += [hssd_table(ours), ""]
     if "paired" in res:
         titles = {"zero_shot": "zero-shot", "finetune": "fine-tuned"}
-        labelled = [(f"WSLA - Transformer, {titles[s]}", d) for s, d in res["paired"]["wsla-transformer"].items()]
-        labelled += [(f"fine-tuned - zero-shot, {paper.TITLES.get(bb, bb)}", d)
-                     for bb, d in res["paired"]["finetune-zero_shot"].items()]
-        rows = [[label, fmt_paired(d, "success"), fmt_paired(d, "spl"), str(d["success"]["n"])] for label, d in labelled]
-        lines += ["Paired by episode (points ± one standard error; * more than two from zero):", "",
-                  markdown_table(["A - B", "SR", "SPL", "pairs"], rows), ""]
+        labelled = [(f"WSLA - Transformer, {titles[s]}", "wsla-transformer", s) for s in res["paired"]["wsla-transformer"]]
+        labelled += [(f"fine-tuned - zero-shot, {paper.TITLES.get(bb, bb)}", "finetune-zero_shot", bb)
+                     for bb in res["paired"]["finetune-zero_shot"]]
+        by_seed = res.get("paired_seeds")
+        rows = []
+        for label, kind, key in labelled:
+            d = res["paired"][kind][key]
+            row = [label, fmt_paired(d, "success"), fmt_paired(d, "spl"), str(d["success"]["n"])]
+            if by_seed and len(seeds) > 1:
+                row.append(" / ".join(fmt_paired(by_seed[kind][key][s], "success") for s in seeds))
+            rows.append(row)
+        header = ["A - B", "SR", "SPL", "pairs"] + ([f"SR, seeds {' / '.join(seeds)}"] if by_seed and len(seeds) > 1 else [])
+        lines += [f"Paired by {'(seed, episode)' if len(seeds) > 1 else 'episode'} (points ± one standard error; "
+                  "* more than two from zero):", "", markdown_table(header, rows), ""]
     return lines
 
 
