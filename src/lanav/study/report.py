@@ -146,8 +146,8 @@ def _section_distance(res: Mapping) -> list[str]:
     if p:
         lines += [f"Paired by episode and seed ({PAIRED_NOTE}{SEEDS_NOTE}):", "",
                   paired_table({"WSLA - Transformer": p}, PAIRED_BIN_COLUMNS), ""]
-        lines += ["By bin: " + "; ".join(f"{k}: " + paired_verdict("WSLA", "the Transformer", v)
-                                         for k, v in p["bins"].items() if v["success"]["n"]), ""]
+        lines += ["By bin: " + "; ".join(f"{k}: " + paired_verdict("WSLA", "the Transformer", v).rstrip(".")
+                                         for k, v in p["bins"].items() if v["success"]["n"]) + ".", ""]
     return lines
 
 
