@@ -40,7 +40,8 @@ def _section_setup(state: Mapping, elapsed: float | None) -> list[str]:
                  ["evaluation actions", {True: "argmax", False: "sampled (seeded)"}.get(
                      c.get("deterministic"), "not recorded (the study's default: sampled)"),
                   "sampled (habitat-baselines)"],
-                 ["wall time (the steps this folder ran)", f"{elapsed / 60:.1f} min" if elapsed else "-", "8 x A100"],
+                 ["wall time of the steps (a step resumed after an interruption: its last sitting only)",
+                  f"{elapsed / 60:.1f} min" if elapsed else "-", "8 x A100"],
              ]), "",
              "Paper numbers are from HM3D-OVON at the paper's budget; ours are from the embedded benchmark at a CPU budget "
              "several orders of magnitude smaller. Compare orderings and trends, not absolute values.", ""]
