@@ -35,7 +35,7 @@ STEP_NAMES: tuple[str, ...] = ("train_main", "eval_main", "distance", "memory", 
 @dataclass
 class StudyConfig:
     """What the study runs. Defaults: the ``cpu`` preset's two-stage recipe (DAgger then PPO, on its
-    short-episode data) at half its budget, 3 seeds, sized for ~2 hours on 2 CPU cores (docs/study)."""
+    short-episode data) at half its budget, 3 seeds, sized for ~2.3 hours on a 2-core Xeon, ~5.8 on a 2-core EPYC (docs/study)."""
 
     out: str = "study"
     preset: str = "cpu"
