@@ -44,7 +44,7 @@ def run(ctx: StudyContext) -> dict:
                      for bb in BACKBONES} for s in SETTINGS}
     out["per_seed"] = {str(seed): {s: {bb: summarize(recs[seed][s][bb]).to_json() for bb in BACKBONES}
                                    for s in SETTINGS} for seed in seeds}
-    comparisons = {   # label -> seed -> (A's records, B's records)
+    comparisons = {   # kind -> setting or backbone -> seed -> (A's records, B's records)
         "wsla-transformer": {s: {seed: (recs[seed][s]["wsla"], recs[seed][s]["transformer"]) for seed in seeds}
                              for s in SETTINGS},
         "finetune-zero_shot": {bb: {seed: (recs[seed]["finetune"][bb], recs[seed]["zero_shot"][bb]) for seed in seeds}
