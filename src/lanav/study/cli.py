@@ -53,6 +53,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="study options (train_steps=5000, seeds=[0,1]) or training overrides for every run (model.d_model=128)")
 
 
+SEED_KEYS: tuple[str, ...] = ("seeds", "memory_seeds", "context_seeds", "transfer_seeds")
+
+
 def _seeds(flag: str, text: str) -> tuple[int, ...]:
     """``--seeds 0,1,2`` -> (0, 1, 2); ValueError naming ``flag`` for anything but comma-separated integers."""
     try:
@@ -78,18 +81,13 @@ def main(args: argparse.Namespace) -> int:
             kw["preset"] = args.preset
         if args.backbones:
             kw["backbones"] = tuple(b.strip() for b in args.backbones.split(",") if b.strip())
-        if args.seeds:
-            kw["seeds"] = _seeds("--seeds", args.seeds)
+        for key in SEED_KEYS:       # --seeds, --memory-seeds, ...: the StudyConfig key of the same name
+            if getattr(args, key):
+                kw[key] = _seeds("--" + key.replace("_", "-"), getattr(args, key))
         if args.train_steps is not None:
             kw["train_steps"] = args.train_steps
         if args.memory_steps is not None:
             kw["memory_train_steps"] = args.memory_steps
-        if args.memory_seeds:
-            kw["memory_seeds"] = _seeds("--memory-seeds", args.memory_seeds)
-        if args.context_seeds:
-            kw["context_seeds"] = _seeds("--context-seeds", args.context_seeds)
-        if args.transfer_seeds:
-            kw["transfer_seeds"] = _seeds("--transfer-seeds", args.transfer_seeds)
         if args.memory_episodes is not None:
             kw["memory_episodes"] = None if args.memory_episodes == "all" else int(args.memory_episodes)
         if args.ppo_steps is not None:

@@ -89,11 +89,10 @@ class StudyConfig:
             raise ConfigError(f"config key 'steps': unknown study step(s) {bad}; steps: {', '.join(STEP_NAMES)}")
         if not self.seeds:
             raise ConfigError("config key 'seeds': the study needs at least one seed, got ()")
-        if self.context_seeds is not None and not self.context_seeds:
-            raise ConfigError("config key 'context_seeds': at least one seed, or null for the first of 'seeds'; got ()")
+        for key, none_means in (("context_seeds", "the first of 'seeds'"), ("transfer_seeds", "all of 'seeds'")):
+            if getattr(self, key) is not None and not getattr(self, key):
+                raise ConfigError(f"config key {key!r}: at least one seed, or null for {none_means}; got ()")
         if self.transfer_seeds is not None:
-            if not self.transfer_seeds:
-                raise ConfigError("config key 'transfer_seeds': at least one seed, or null for all of 'seeds'; got ()")
             outside = [x for x in self.transfer_seeds if x not in self.seeds]
             if outside:
                 raise ConfigError(f"config key 'transfer_seeds': the transfer fine-tunes the main runs, so each seed must "

@@ -349,15 +349,15 @@ def _section_transfer(res: Mapping) -> list[str]:
         labelled = [(f"WSLA - Transformer, {titles[s]}", "wsla-transformer", s) for s in res["paired"]["wsla-transformer"]]
         labelled += [(f"fine-tuned - zero-shot, {paper.TITLES.get(bb, bb)}", "finetune-zero_shot", bb)
                      for bb in res["paired"]["finetune-zero_shot"]]
-        by_seed = res.get("paired_seeds")
+        by_seed = res.get("paired_seeds") if len(seeds) > 1 else None     # each seed's column, when there are several
         rows = []
         for label, kind, key in labelled:
             d = res["paired"][kind][key]
             row = [label, fmt_paired(d, "success"), fmt_paired(d, "spl"), str(d["success"]["n"])]
-            if by_seed and len(seeds) > 1:
+            if by_seed:
                 row.append(" / ".join(fmt_paired(by_seed[kind][key][s], "success") for s in seeds))
             rows.append(row)
-        header = ["A - B", "SR", "SPL", "pairs"] + ([f"SR, seeds {' / '.join(seeds)}"] if by_seed and len(seeds) > 1 else [])
+        header = ["A - B", "SR", "SPL", "pairs"] + ([f"SR, seeds {' / '.join(seeds)}"] if by_seed else [])
         lines += [f"Paired by {'(seed, episode)' if len(seeds) > 1 else 'episode'} (points ± one standard error; "
                   "* more than two from zero):", "", markdown_table(header, rows), ""]
     return lines
