@@ -5,6 +5,8 @@
     python benchmarks/bench_train.py --fake-env            # the corridor stand-in env (no simulator cost)
     python benchmarks/bench_train.py --cases cpu --threads 1 --cpu-kernels torch auto --repeats 2
                                    # the gated delta rule's chunked PyTorch form vs the fused numba kernel, interleaved
+    python benchmarks/bench_train.py --cases cpu --threads 1 --compile-act off on --repeats 2
+                                   # eager vs compiled acting (rollout.compile_act), interleaved
 
 Cases (offline encoders everywhere: cached MiniLM text; images as each case says):
     cpu          the cpu preset as is (the frozen aligned tower: features stored, never re-run)
@@ -22,7 +24,9 @@ forward (backbone.forward over [rows, l], the chunked form), backward, gradient 
 optimiser. The target is simulation < 20% of an iteration. Homes and the training split's goal
 distance fields are built, and every home is added to the renderer's atlas, before the timing
 (``--cold-fields``: not the fields), because a run pays for each once and then finds them cached, while a few timed updates would charge those one-time
-first-use misses to every iteration.
+first-use misses to every iteration. With ``rollout.compile_act`` (the cpu preset's default) the acting step
+is compiled in the first warm-up update, outside the timing (``compile_seconds`` in the JSON; with
+``--warmup 0`` the compile is charged to the timed updates).
 """
 
 from __future__ import annotations
@@ -97,7 +101,8 @@ def warm_trainer(tr, warm_fields: bool = True) -> dict:
 
 
 def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: int, fake_env: bool,
-             bf16: bool, backbone: str, warm_fields: bool = True, cpu_kernel: str = "auto") -> dict:
+             bf16: bool, backbone: str, warm_fields: bool = True, cpu_kernel: str = "auto",
+             compile_act: bool | None = None) -> dict:
     from lanav import ops
     from lanav.config import load_config
     from lanav.train.trainer import Trainer
@@ -105,6 +110,8 @@ def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: 
     ops.set_cpu_kernel(cpu_kernel)
 
     extra = [f"model.backbone={backbone}", f"stages=[{stage}]", f"bf16={str(bf16).lower()}"] + BENCH_OVERRIDES
+    if compile_act is not None:   # None: the case's own setting
+        extra.append(f"rollout.compile_act={str(compile_act).lower()}")
     cfg = load_config("cpu", overrides + extra)
     with tempfile.TemporaryDirectory() as out:
         tr = Trainer(cfg, out_dir=out, **env_kwargs(fake_env))
@@ -120,6 +127,7 @@ def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: 
         for u in range(updates):
             tr._one_update(stage, opt, warmup + u, n_updates)
         total, cpu = time.perf_counter() - t0, time.process_time() - c0
+        core = tr.collector.core
         tr.close()
     t = dict(tr.collector.timings)
     t.update({k: tr.timings.get(k, 0.0) for k in ("forward", "backward", "allreduce", "optimizer")})
@@ -129,7 +137,8 @@ def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: 
            "updates": updates, "env_steps": steps, "seconds": total, "steps_per_s": steps / total,
            "cpu_seconds": cpu, "steps_per_cpu_s": steps / cpu, "cpu_kernel": cpu_kernel,
            "params": sum(p.numel() for p in tr.policy.parameters() if p.requires_grad), "fake_env": fake_env,
-           "warm_fields": warm_fields, "field_warmup": fields}
+           "warm_fields": warm_fields, "field_warmup": fields, "compile_act": cfg.rollout.compile_act,
+           "compiled_act": core.summary() if core is not None else None}
     for k in PHASES:
         row[f"share_{k}"] = t.get(k, 0.0) / total
     row["share_other"] = 1.0 - sum(row[f"share_{k}"] for k in PHASES)
@@ -169,10 +178,12 @@ def bf16_curve(updates: int, fake_env: bool, backbone: str, overrides: list[str]
 
 
 def print_table(rows: list[dict]) -> None:
-    cols = ["case", "stage", "kernel", "N", "l", "steps/s", "/cpu-s"] + [p[:7] for p in PHASES] + ["other"]
+    cols = ["case", "stage", "kernel", "act", "N", "l", "steps/s", "/cpu-s"] + [p[:7] for p in PHASES] + ["other"]
     print(" ".join(f"{c:>10}" for c in cols))
     for r in rows:
-        vals = [r["case"], r["stage"], r.get("cpu_kernel", "auto"), r["num_envs"], r["rollout_length"],
+        c = r.get("compiled_act")
+        act = "eager" if c is None else ("compiled" if c["status"] == "compiled" else "failed")
+        vals = [r["case"], r["stage"], r.get("cpu_kernel", "auto"), act, r["num_envs"], r["rollout_length"],
                 f"{r['steps_per_s']:.0f}",
                 f"{r['steps_per_cpu_s']:.0f}"]
         vals += [f"{100 * r[f'share_{p}']:.1f}%" for p in PHASES] + [f"{100 * r['share_other']:.1f}%"]
@@ -201,8 +212,11 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: leave the default)")
     ap.add_argument("--cpu-kernels", nargs="+", default=["auto"], choices=["auto", "torch", "fused"],
                     help="CPU form(s) of the gated delta rule (lanav.ops.set_cpu_kernel), run one after the other")
+    ap.add_argument("--compile-act", nargs="+", default=["case"], choices=["case", "on", "off"],
+                    help="acting step compiled or eager (rollout.compile_act; case: the case's own setting), "
+                         "run one after the other")
     ap.add_argument("--repeats", type=int, default=1,
-                    help="run every (case, stage, kernel) this many times, interleaved")
+                    help="run every (case, stage, kernel, compile-act) this many times, interleaved")
     ap.add_argument("--json", default="benchmarks/bench_train.json")
     ap.add_argument("--bf16-curve", type=int, default=0, metavar="UPDATES",
                     help="instead: DAgger fp32 vs bf16 for this many updates (cpu preset), loss curves + speed-up")
@@ -226,12 +240,14 @@ def main(argv=None) -> int:
     rows = []
     for name in args.cases:
         for stage in args.stages:
-            for bf16, _, kernel in itertools.product([False, True] if args.bf16 else [False], range(args.repeats),
-                                                     args.cpu_kernels):
-                print(f"... {name} {stage} bf16={bf16} cpu kernel {kernel}", file=sys.stderr, flush=True)
+            for bf16, _, kernel, comp in itertools.product([False, True] if args.bf16 else [False], range(args.repeats),
+                                                           args.cpu_kernels, args.compile_act):
+                print(f"... {name} {stage} bf16={bf16} cpu kernel {kernel} compile-act {comp}", file=sys.stderr,
+                      flush=True)
                 ov = CASES[name] + ([f"rollout.num_envs={args.envs}"] if args.envs else [])
                 rows.append(run_case(name, ov, stage, args.updates, args.warmup, args.fake_env, bf16, args.backbone,
-                                     warm_fields=not args.cold_fields, cpu_kernel=kernel))
+                                     warm_fields=not args.cold_fields, cpu_kernel=kernel,
+                                     compile_act={"case": None, "on": True, "off": False}[comp]))
                 fw = rows[-1]["field_warmup"]
                 if fw["fields"]:
                     print(f"    (goal fields precomputed outside the timing: {fw['fields']} in {fw['seconds']:.1f} s, "

@@ -48,6 +48,7 @@ sim:
 rollout:
   num_envs: 32                 # batching the acting step amortises its per-call cost
   length: null                 # = model.context_length
+  compile_act: true            # acting through torch.compile: ~2x faster acting at this size (README "Issue 11 part 3")
 optim:
   lr: 1.0e-3                   # small model, few updates: a larger step than the paper's 2.5e-4
   eps: 1.0e-5

@@ -26,6 +26,7 @@ sim:
   max_steps: 50
 rollout:
   num_envs: 2
+  compile_act: false         # compiling the acting step costs more than it saves in a smoke run
 dagger:
   total_steps: 64
   inflection_weight: 1.0

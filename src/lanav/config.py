@@ -199,6 +199,10 @@ class RolloutConfig:
     # (= l) tokens in training, as eq. 4's Z_t and OVON's Transformer update (which re-runs every
     # rollout chunk from scratch). Acting and the update both start there, so the update stays exact.
     carry_state: bool = True
+    # the training collector acts through torch.compile (lanav.policy.compiled: the embedding, backbone step
+    # and heads fused; equal to eager acting to float rounding, not bit for bit); the compile (~20-35 s on a
+    # 2-core CPU, once per run) pays for itself in small models whose acting is per-op bound (the cpu preset)
+    compile_act: bool = False
 
 
 @dataclass

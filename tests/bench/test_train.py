@@ -20,9 +20,10 @@ def _bench():
 def test_fake_env_smoke_writes_rows(tmp_path):
     path = tmp_path / "t.json"
     assert _bench().main(["--fake-env", "--cases", "cpu", "--stages", "ppo", "--updates", "1", "--warmup", "0",
-                          "--envs", "4", "--json", str(path)]) == 0
+                          "--envs", "4", "--compile-act", "off", "--json", str(path)]) == 0
     rows = json.loads(path.read_text())["rows"]
     assert [(r["case"], r["stage"]) for r in rows] == [("cpu", "ppo")]
+    assert rows[0]["compile_act"] is False and rows[0]["compiled_act"] is None
     r = rows[0]
     assert r["env_steps"] == r["num_envs"] * r["rollout_length"] and r["steps_per_s"] > 0
     assert abs(sum(r[k] for k in r if k.startswith("share_")) - 1.0) < 1e-9

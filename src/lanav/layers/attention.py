@@ -195,7 +195,8 @@ class WindowedAttention(nn.Module):
         """[old[:, :, 1:] * keep ; new] along the slot dim, in one pass when no gradient is needed."""
         if old.shape[2] == 0:
             return old
-        if torch.is_grad_enabled() and (old.requires_grad or new.requires_grad or keep.requires_grad):
+        if (torch.is_grad_enabled() and (old.requires_grad or new.requires_grad or keep.requires_grad)
+                or torch.compiler.is_compiling()):   # compiled (lanav.policy.compiled): the compiler fuses the cat
             return torch.cat([old[:, :, 1:] * keep, new], dim=2)
         out = torch.empty_like(old)
         torch.mul(old[:, :, 1:], keep, out=out[:, :, :-1])

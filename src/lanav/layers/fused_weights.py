@@ -8,6 +8,7 @@ bumping _version), ``load_state_dict`` and ``.to()`` all invalidate it. Where au
 gradients the concatenation is recomputed each call (differentiable) and nothing is cached; so it is for
 inference tensors (made under ``torch.inference_mode``, e.g. a policy copy in habitat-baselines' VER inference
 worker, whose weights are overwritten in place): they keep no version counter a cache could check.
+Under ``torch.compile`` (the acting step of ``lanav.policy.compiled``) the concatenation is part of the graph.
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ from torch import Tensor, nn
 
 def cached(owner: nn.Module, name: str, sources: Sequence[Tensor], make: Callable[[], object]):
     """``make()`` (built from ``sources``), cached on ``owner`` under ``name`` until a source changes."""
+    if torch.compiler.is_compiling():
+        return make()   # traced into the compiled graph, which reads the parameters themselves each call
     if (torch.is_grad_enabled() and any(p.requires_grad for p in sources)) or any(p.is_inference() for p in sources):
         return make()
     key = tuple((p.data_ptr(), p._version, p.dtype, p.device) for p in sources)

@@ -19,7 +19,7 @@ but ``.to(device)`` still moves them.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 import torch
@@ -66,6 +66,11 @@ def build_backbone(model_cfg) -> nn.Module:
 
     return build(model_cfg.backbone, model_cfg.d_model, model_cfg.n_layers, context_length=model_cfg.context_length,
                  options=model_cfg.options)
+
+
+def _check_prev_action(pa: Tensor) -> None:
+    if pa.numel() and (int(pa.min()) < -1 or int(pa.max()) >= NUM_ACTIONS):
+        raise ValueError(f"prev_action must lie in -1..{NUM_ACTIONS - 1}, got values in {int(pa.min())}..{int(pa.max())}")
 
 
 class LANavPolicy(nn.Module):
@@ -199,11 +204,14 @@ class LANavPolicy(nn.Module):
 
     def embed(self, inputs: PolicyInputs) -> Tensor:
         """o_t = W_o [v_t; g; e_t] + b_o for every step: PolicyInputs [*batch] -> [*batch, d]."""
+        _check_prev_action(inputs.prev_action)
+        return self._embed(inputs)
+
+    def _embed(self, inputs: PolicyInputs) -> Tensor:
+        """``embed`` without the check of prev_action's range (which reads its values back to Python)."""
         batch = inputs.batch_shape
         flat = inputs.flatten()
         pa = flat.prev_action
-        if pa.numel() and (int(pa.min()) < -1 or int(pa.max()) >= NUM_ACTIONS):
-            raise ValueError(f"prev_action must lie in -1..{NUM_ACTIONS - 1}, got values in {int(pa.min())}..{int(pa.max())}")
         if not self.image_trainable:
             v = flat.image
         elif getattr(self._image, "conditioned", False):   # goal-conditioned CNN (FiLM)
@@ -230,21 +238,22 @@ class LANavPolicy(nn.Module):
     @torch.no_grad()
     def act(self, obs: Mapping[str, Any] | PolicyInputs, state: State | None = None,
             episode_start: Tensor | np.ndarray | None = None, deterministic: bool = False,
-            generator: torch.Generator | None = None) -> ActOutput:
-        """One step for B rows through ``backbone.step``.
+            generator: torch.Generator | None = None, core: Callable | None = None) -> ActOutput:
+        """One step for B rows through the backbone's step form.
 
         ``episode_start`` bool [B] (None: where ``prev_action == -1``) resets those rows' memory.
         ``state`` None: a fresh state. Sampling uses ``generator`` (or torch's global RNG).
+        ``core``: what computes ``act_core`` (None: ``act_core`` itself; e.g. a ``CompiledActCore`` of it).
         """
         inputs = self.encode_obs(obs)
         B = inputs.batch_shape[0]
         start = self._start_mask(episode_start, inputs, (B,))
         if state is None:
             state = self.initial_state(B)
-        o = self.embed(inputs)
-        y, state = self.backbone.step(o, state, start)
-        logits, value = self._heads(y)
-        logp_all = F.log_softmax(logits, dim=-1)
+        # what embed and backbone.step would check, checked here: ``core`` runs their unchecked forms
+        _check_prev_action(inputs.prev_action)
+        state = self.backbone.check_state(state, B, self.fuse.weight)
+        logp_all, value, logits, state = (core or self.act_core)(inputs, state, start)
         if deterministic:
             action = logp_all.argmax(-1)
         else:
@@ -252,6 +261,16 @@ class LANavPolicy(nn.Module):
         log_prob = logp_all.gather(-1, action[:, None]).squeeze(-1)
         entropy = -(logp_all.exp() * logp_all).sum(-1)
         return ActOutput(action, log_prob, value, entropy, logits, state, inputs)
+
+    def act_core(self, inputs: PolicyInputs, state: State, episode_start: Tensor
+                 ) -> tuple[Tensor, Tensor, Tensor, State]:
+        """The deterministic part of one acting step, on checked inputs: embed -> ``backbone._step`` -> heads.
+        PolicyInputs [B], state, episode_start bool [B] -> (log pi [B, 6], value [B], logits [B, 6], state).
+        Tensor ops only (no check reads a value back, nothing is sampled): what ``act(core=...)`` may run
+        through ``torch.compile`` (``lanav.policy.compiled.CompiledActCore``)."""
+        y, state = self.backbone._step(self._embed(inputs), state, episode_start)
+        logits, value = self._heads(y)
+        return F.log_softmax(logits, dim=-1), value, logits, state
 
     # ------------------------------------------------------------------ learning
     def evaluate_actions(self, inputs: PolicyInputs, actions: Tensor, state0: State | None = None,

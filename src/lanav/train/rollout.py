@@ -46,6 +46,7 @@ import torch
 from torch import Tensor
 
 from lanav.backbones.state import State
+from lanav.policy.compiled import CompiledActCore
 from lanav.sim.types import NUM_ACTIONS
 
 EPISODE_METRICS = ("success", "spl", "soft_spl", "distance_to_goal", "num_steps")
@@ -183,6 +184,8 @@ class Collector:
             preset's oracle: ~1.5 ms of CPU a step for 32 envs, beside ~5.5 ms of encoding + acting;
             measured on the 2-core machine under load ~8: a 32-step collect 758 -> 727 ms wall; more
             is hidden when a second core is free). False: query it in turn, as before.
+        compile_act: act through ``lanav.policy.compiled.CompiledActCore`` (the policy's ``act_core``
+            under ``torch.compile``; equal to eager acting to float rounding). False: eager acting.
     """
 
     policy: Any
@@ -194,8 +197,19 @@ class Collector:
     state: State | None = None
     ep_return: np.ndarray | None = None
     expert_thread: bool = True
+    compile_act: bool = False
     timings: dict[str, float] = field(default_factory=lambda: defaultdict(float))
     _pool: ThreadPoolExecutor | None = field(default=None, repr=False)
+    core: CompiledActCore | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.compile_act and self.core is None:
+            self.core = CompiledActCore(self.policy)
+
+    def _act(self, inputs, state: State, start: Tensor):
+        if self.core is None:
+            return self.policy.act(inputs, state, start)
+        return self.policy.act(inputs, state, start, core=self.core)
 
     def _expert_future(self):
         """The expert's actions for the envs' current states, being computed on the worker thread."""
@@ -240,7 +254,7 @@ class Collector:
                 t1 = time.perf_counter()
                 with torch.no_grad(), torch.autocast(self.policy.device.type, dtype=torch.bfloat16,
                                                      enabled=self.autocast):
-                    out = self.policy.act(inputs, state, start)
+                    out = self._act(inputs, state, start)
             except BaseException:
                 if pending is not None:   # let the expert finish before anyone touches the envs again
                     pending.exception()
@@ -286,6 +300,6 @@ class Collector:
         with torch.no_grad(), torch.autocast(self.policy.device.type, dtype=torch.bfloat16, enabled=self.autocast):
             inputs = self.policy.encode_obs(self.obs)
             start = torch.as_tensor(np.asarray(self.obs["prev_action"]) < 0, device=self.policy.device)
-            buffer.values[:, -1] = self.policy.act(inputs, state, start).value.cpu().to(buffer.dtype)
+            buffer.values[:, -1] = self._act(inputs, state, start).value.cpu().to(buffer.dtype)
         tm["act"] += time.perf_counter() - t0
         self.state = state.detach()

@@ -167,7 +167,7 @@ class Trainer:
         check_ppo_schedule(cfg, self.ctx.world_size)   # the schedule's unit may be this run's own update
         self.env = self.make_env(cfg, self.N, derive_seed(cfg.seed, self.ctx.rank))
         self.collector = Collector(self.policy, self.env, expert_kind=cfg.dagger.expert, autocast=cfg.bf16,
-                                   carry_state=cfg.rollout.carry_state)
+                                   carry_state=cfg.rollout.carry_state, compile_act=cfg.rollout.compile_act)
         self.buffer = RolloutBuffer(self.N, self.T)
         self.replay = RolloutReplay(cfg.dagger.replay)   # DAgger's past rollouts (cleared at segment starts)
         self.stats = EpisodeStats()
@@ -440,11 +440,18 @@ class Trainer:
 
     def _final(self) -> dict[str, Any]:
         c = self.counters
+        core = self.collector.core
         if self.ctx.is_main:
             self.log.info(f"training done: {c.env_steps} env steps"
                           + (f"; best validation SR {c.best:.3f} at {c.best_steps} steps" if c.best_steps >= 0 else ""))
+            if core is not None:
+                self.log.info(f"acting step: compiled in {core.compile_seconds:.1f} s" if core.status == "compiled"
+                              else f"acting step: {core.status} ({core.error or 'never called'})")
         self.ctx.barrier()
-        return {"counters": c.as_dict(), "stopped": False}
+        out: dict[str, Any] = {"counters": c.as_dict(), "stopped": False}
+        if core is not None:
+            out["compiled_act"] = core.summary()
+        return out
 
     def final_evaluation(self, kinds=("policy", "random", "expert")) -> dict[str, dict[str, float]]:
         """The trained policy, a random policy and the expert on the same validation episodes (rank 0)."""
