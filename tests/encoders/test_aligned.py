@@ -349,3 +349,33 @@ def test_checkpoint_from_before_the_grid_option_loads_as_pooled(tmp_path):
     assert loaded.config.model.aligned_features == "pooled" and loaded.policy.image_dim == 16 + 1 + 16
     for k, v in old.state_dict().items():
         assert torch.equal(v, loaded.policy.state_dict()[k])
+
+
+@pytest.mark.parametrize("size", [32, 16])
+def test_channels_last_tower_equals_the_reference_form_with_gradients(size):
+    """hidden_grid (patch matmuls, folded input scaling, channels-last 3x3 conv) = hidden_grid_reference (the
+    architecture as written), float64, for uint8 and float frames, and so are the parameters' gradients."""
+    torch.manual_seed(1)
+    t = AlignedImageTower(width=8, hidden=12, size=size).double()
+    for p in t.parameters():                      # non-trivial biases too
+        p.data.normal_(0.0, 0.3)
+    x8 = torch.randint(0, 256, (3, size, size, 3), dtype=torch.uint8)
+    xf = x8.double() / 255.0                      # the reference's own uint8 path rounds x / 255 in float32
+    torch.testing.assert_close(t.hidden_grid(x8), t.hidden_grid_reference(xf), atol=1e-12, rtol=0)
+    xf = torch.rand(3, size, size, 3, dtype=torch.float64)
+    w = torch.randn(3, (size // 8) ** 2, 12, dtype=torch.float64)
+    grads = []
+    for form in (t.hidden_grid, t.hidden_grid_reference):
+        t.zero_grad()
+        out = form(xf)
+        (out * w).sum().backward()
+        grads.append((out.detach(), {k: p.grad.clone() for k, p in t.named_parameters() if p.grad is not None}))
+    (a, ga), (b, gb) = grads
+    torch.testing.assert_close(a, b, atol=1e-12, rtol=0)
+    assert sorted(ga) == sorted(gb) and len(ga) == 8              # the four convolutions' weights and biases
+    for k in ga:
+        torch.testing.assert_close(ga[k], gb[k], atol=1e-10, rtol=0, msg=k)
+    with pytest.raises(ValueError, match="uint8.*floating point"):
+        t.hidden_grid(x8.int())
+    with pytest.raises(ValueError, match=f"rgb \\[B, {size}, {size}, 3\\]"):
+        t.hidden_grid(x8[:, :8])

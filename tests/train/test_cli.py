@@ -79,7 +79,8 @@ def test_cpu_presets_run_both_stages_end_to_end_in_small(tmp_path, preset):
     if preset == "cpu-long":
         # the curriculum as the README runs it: the cpu preset's run first, then cpu-long starts from it
         assert load_config("cpu-long").dagger.init_from == "runs/cpu" == load_config("cpu").out_dir
-        first = _run(["--preset", "cpu", "--out", str(tmp_path / "cpu"), *small, "--no-final-eval"], timeout=600)
+        first = _run(["--preset", "cpu", "--out", str(tmp_path / "cpu"), *small, "--no-final-eval",
+                      "rollout.compile_act=false"], timeout=600)   # (the cpu case compiles; not again here)
         assert first.returncode == 0, first.stderr[-3000:]
         missing = _run(["--preset", preset, "--out", str(tmp_path / "x"), *small,
                         f"dagger.init_from={tmp_path / 'nothing'}"], timeout=600)
@@ -90,6 +91,7 @@ def test_cpu_presets_run_both_stages_end_to_end_in_small(tmp_path, preset):
     assert r.returncode == 0, r.stderr[-3000:]
     if preset == "cpu-long":
         assert "dagger: initialised from" in r.stdout + r.stderr
+    assert "acting step: compiled in" in r.stdout + r.stderr     # the presets act through torch.compile
     res = json.loads((run / "final_eval.json").read_text())["results"]
     assert set(res) == {"policy", "random", "expert"} and res["policy"]["episodes"] == 4
     tags = [json.loads(line).get("tag") for line in (run / "log.jsonl").read_text().splitlines()]
