@@ -33,6 +33,7 @@ def test_options_round_trip_through_the_typed_config(options):
     (StudyConfig, {"memory_l": [1, 2, 3]}, "config key 'memory_l' expects"),
     (StudyConfig, {"context_backbones": ["gru", "lstm"]}, "config key 'context_backbones': unknown backbone"),
     (StudyConfig, {"eval_max_steps": 0}, "config key 'eval_max_steps' must be >= 1 or null"),
+    (StudyConfig, {"memory_seeds": []}, "config key 'memory_seeds': at least one seed, or null for the first"),
     (StudyConfig, {"context_seeds": []}, "config key 'context_seeds': at least one seed, or null"),
     (StudyConfig, {"transfer_seeds": []}, "config key 'transfer_seeds': at least one seed, or null for all"),
     (StudyConfig, {"seeds": [0, 1], "transfer_seeds": [1, 3]},

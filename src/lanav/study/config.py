@@ -89,7 +89,8 @@ class StudyConfig:
             raise ConfigError(f"config key 'steps': unknown study step(s) {bad}; steps: {', '.join(STEP_NAMES)}")
         if not self.seeds:
             raise ConfigError("config key 'seeds': the study needs at least one seed, got ()")
-        for key, none_means in (("context_seeds", "the first of 'seeds'"), ("transfer_seeds", "all of 'seeds'")):
+        for key, none_means in (("memory_seeds", "the first of 'seeds'"), ("context_seeds", "the first of 'seeds'"),
+                                ("transfer_seeds", "all of 'seeds'")):
             if getattr(self, key) is not None and not getattr(self, key):
                 raise ConfigError(f"config key {key!r}: at least one seed, or null for {none_means}; got ()")
         if self.transfer_seeds is not None:
