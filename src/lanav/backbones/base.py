@@ -86,8 +86,7 @@ class Backbone(nn.Module):
             raise ValueError(f"{what} is on {s.device}, expected {device} (the device of x)")
         return s
 
-    def check_state(self, state: State | None, batch: int, x: Tensor) -> State:
-        """``state`` checked to be this backbone's, for ``batch`` rows on x's device (None: a fresh one, x's dtype)."""
+    def _check_state(self, state: State | None, batch: int, x: Tensor) -> State:
         if state is None:
             return self.initial_state(batch, device=x.device, dtype=x.dtype)
         if not isinstance(state, State):
@@ -104,10 +103,10 @@ class Backbone(nn.Module):
         self._check_x(x, 3, "x")
         B, T, _ = x.shape
         episode_start = self._check_start(episode_start, (B, T), x.device, "episode_start")
-        return x, self.check_state(state, B, x), episode_start
+        return x, self._check_state(state, B, x), episode_start
 
     def check_step(self, x_t, state, episode_start_t):
         self._check_x(x_t, 2, "x_t")
         B = x_t.shape[0]
         episode_start_t = self._check_start(episode_start_t, (B,), x_t.device, "episode_start_t")
-        return x_t, self.check_state(state, B, x_t), episode_start_t
+        return x_t, self._check_state(state, B, x_t), episode_start_t

@@ -6,8 +6,9 @@
 Acting at the cpu preset's size (d = 64, 2 layers, 32 rows) is bound by the per-op cost of its ~200 small ops,
 not by arithmetic; inductor fuses the elementwise ones into a few C++ loops around the matmuls (measured on a
 2-core AMD EPYC, one thread: embed + step + heads 8.6 -> 4.3 ms; README "Issue 11 part 3, the compiled acting
-step"). What is compiled is the deterministic part only (embedding, ``backbone._step``, heads, log-softmax):
-the checks stay in ``act`` and the sampling (torch's RNG stream) stays eager. The compiled graph reads the
+step"). What is compiled is the deterministic part only (embedding, ``backbone.step``, heads, log-softmax):
+the check of prev_action's values stays in ``act``, the backbone's checks of shapes and dtypes become the
+graph's guards, and the sampling (torch's RNG stream) stays eager. The compiled graph reads the
 parameters on every call, so optimiser steps and ``load_state_dict`` need no recompile; it is compiled for one
 batch size and dtype (``dynamic=False``: the training collector's fixed number of envs) and recompiles, by
 torch's own guards, when those change.
@@ -17,7 +18,8 @@ bit for bit: a seeded run acts slightly differently with and without it (config 
 
 Compiling needs a C++ compiler (inductor's CPU backend). Where the first call fails to compile, the core
 says why once (a warning naming the error and the config key), records it (``status`` "eager", ``error``)
-and runs ``act_core`` eagerly from then on; an error that eager acting raises as well is not hidden.
+and runs ``act_core`` eagerly from then on. A call that fails eagerly as well (bad input: a state of another
+backbone, say) raises eager acting's own error and changes nothing.
 """
 
 from __future__ import annotations

@@ -250,9 +250,7 @@ class LANavPolicy(nn.Module):
         start = self._start_mask(episode_start, inputs, (B,))
         if state is None:
             state = self.initial_state(B)
-        # what embed and backbone.step would check, checked here: ``core`` runs their unchecked forms
-        _check_prev_action(inputs.prev_action)
-        state = self.backbone.check_state(state, B, self.fuse.weight)
+        _check_prev_action(inputs.prev_action)   # embed's one check that reads values: not in act_core
         logp_all, value, logits, state = (core or self.act_core)(inputs, state, start)
         if deterministic:
             action = logp_all.argmax(-1)
@@ -264,11 +262,12 @@ class LANavPolicy(nn.Module):
 
     def act_core(self, inputs: PolicyInputs, state: State, episode_start: Tensor
                  ) -> tuple[Tensor, Tensor, Tensor, State]:
-        """The deterministic part of one acting step, on checked inputs: embed -> ``backbone._step`` -> heads.
-        PolicyInputs [B], state, episode_start bool [B] -> (log pi [B, 6], value [B], logits [B, 6], state).
-        Tensor ops only (no check reads a value back, nothing is sampled): what ``act(core=...)`` may run
-        through ``torch.compile`` (``lanav.policy.compiled.CompiledActCore``)."""
-        y, state = self.backbone._step(self._embed(inputs), state, episode_start)
+        """The deterministic part of one acting step: embed -> ``backbone.step`` -> heads.
+        PolicyInputs [B] (prev_action already checked), state, episode_start bool [B] -> (log pi [B, 6], value [B],
+        logits [B, 6], state). Nothing reads a tensor's values back (backbone.step's checks are of shapes,
+        dtypes and devices) and nothing is sampled: what ``act(core=...)`` may run through ``torch.compile``
+        (``lanav.policy.compiled.CompiledActCore``), which turns those checks into its guards."""
+        y, state = self.backbone.step(self._embed(inputs), state, episode_start)
         logits, value = self._heads(y)
         return F.log_softmax(logits, dim=-1), value, logits, state
 
