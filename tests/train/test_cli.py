@@ -79,8 +79,8 @@ def test_cpu_presets_run_both_stages_end_to_end_in_small(tmp_path, preset):
     if preset == "cpu-long":
         # the curriculum as the README runs it: the cpu preset's run first, then cpu-long starts from it
         assert load_config("cpu-long").dagger.init_from == "runs/cpu" == load_config("cpu").out_dir
-        first = _run(["--preset", "cpu", "--out", str(tmp_path / "cpu"), *small, "--no-final-eval",
-                      "rollout.compile_act=false"], timeout=600)   # (the cpu case compiles; not again here)
+        first = _run(["--preset", "cpu", "--out", str(tmp_path / "cpu"), *small, "rollout.compile_act=false",
+                      "--no-final-eval"], timeout=600)   # (the cpu case compiles; not again here)
         assert first.returncode == 0, first.stderr[-3000:]
         missing = _run(["--preset", preset, "--out", str(tmp_path / "x"), *small,
                         f"dagger.init_from={tmp_path / 'nothing'}"], timeout=600)
