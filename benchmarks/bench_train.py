@@ -127,7 +127,7 @@ def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: 
         for u in range(updates):
             tr._one_update(stage, opt, warmup + u, n_updates)
         total, cpu = time.perf_counter() - t0, time.process_time() - c0
-        core = tr.collector.core
+        core = getattr(tr.collector, "core", None)   # (getattr: the bench also times older code, side by side)
         tr.close()
     t = dict(tr.collector.timings)
     t.update({k: tr.timings.get(k, 0.0) for k in ("forward", "backward", "allreduce", "optimizer")})
@@ -137,7 +137,7 @@ def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: 
            "updates": updates, "env_steps": steps, "seconds": total, "steps_per_s": steps / total,
            "cpu_seconds": cpu, "steps_per_cpu_s": steps / cpu, "cpu_kernel": cpu_kernel,
            "params": sum(p.numel() for p in tr.policy.parameters() if p.requires_grad), "fake_env": fake_env,
-           "warm_fields": warm_fields, "field_warmup": fields, "compile_act": cfg.rollout.compile_act,
+           "warm_fields": warm_fields, "field_warmup": fields, "compile_act": getattr(cfg.rollout, "compile_act", False),
            "compiled_act": core.summary() if core is not None else None}
     for k in PHASES:
         row[f"share_{k}"] = t.get(k, 0.0) / total
