@@ -4,8 +4,8 @@
 # the embedded benchmark (same generator, homes style, vocabulary and splits; episodes start 1-3 m
 # from a goal view point, so the goal is usually in sight after a few turns). DAgger with the
 # oracle (on these episodes its labels are the most learnable), then PPO fine-tuning, as the paper, with a
-# shaped reward: 42.6 +- 3.2 % SR over 3 seeds (AMD EPYC; 42.6 +- 1.8 with the chunked kernel before the fused CPU
-# kernel) vs 19.6 +- 12.0 % for DAgger alone (README "Main job results").
+# shaped reward: 41.7 +- 6.8 % SR over 3 seeds with compiled acting (AMD EPYC; 42.6 +- 3.2 acting eagerly, 42.6 +- 1.8
+# with the chunked kernel before the fused CPU kernel) vs 19.6 +- 12.0 % for DAgger alone (README "Main job results").
 # Image features are computed once per step at acting time and stored in the rollout; updates never
 # run an encoder. The trainable goal-conditioned CNN stays available: model.image_encoder=cnn
 # model.cnn.goal_film=true. lanav study trains on these episodes too (DAgger only unless its ppo_steps is
