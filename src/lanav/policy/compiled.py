@@ -5,8 +5,8 @@
 
 Acting at the cpu preset's size (d = 64, 2 layers, 32 rows) is bound by the per-op cost of its ~200 small ops,
 not by arithmetic; inductor fuses the elementwise ones into a few C++ loops around the matmuls (measured on a
-2-core AMD EPYC, one thread: embed + step + heads 8.6 -> 4.3 ms; README "Issue 11 part 3, the compiled acting
-step"). What is compiled is the deterministic part only (embedding, ``backbone.step``, heads, log-softmax):
+2-core AMD EPYC, one thread, WSLA: embed + step + heads 5.66 -> 2.70 ms; README "Issue 11 part 3, the compiled
+acting step"). What is compiled is the deterministic part only (embedding, ``backbone.step``, heads, log-softmax):
 the check of prev_action's values stays in ``act``, the backbone's checks of shapes and dtypes become the
 graph's guards, and the sampling (torch's RNG stream) stays eager. The compiled graph reads the
 parameters on every call, so optimiser steps and ``load_state_dict`` need no recompile; it is compiled for one
