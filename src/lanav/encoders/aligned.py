@@ -38,7 +38,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from lanav.encoders.base import ImageEncoder, rgb_to_float
+from lanav.encoders.base import ImageEncoder, rgb_to_float, rgb_unit_scale
 from lanav.layers.fused_weights import cached
 
 TEXT_DIM = 384
@@ -89,19 +89,14 @@ class AlignedImageTower(nn.Module):
         The strided 4x4 and 2x2 convolutions see disjoint patches, so each is one matmul over the patches laid
         out as rows (the 1x1 conv is one too); the input scaling (x / 255 - 0.5) * 2 is folded into the first
         one's weights, and the 3x3 conv runs on a channels-last view (measured on the acting batch, 32 frames,
-        one thread, AMD EPYC: 5.3 -> 4.5 ms). Equal to the reference to float rounding (tested in float64)."""
+        one thread, AMD EPYC: ~10 % faster). Equal to the reference to float rounding (tested in float64)."""
         self._check_rgb(rgb)
+        scale = 2.0 * rgb_unit_scale(rgb)                    # x * scale - 1 = (x / 255 - 0.5) * 2 for uint8
         B, P, G, w = rgb.shape[0], self.size // 4, self.grid, self.width
-        dt = self.patch.weight.dtype
         # [B, P, 4, P, 4, 3] -> rows (b, i, j), columns (u, v, c): the 4x4 patch of each output cell
-        x = rgb.reshape(B, P, 4, P, 4, 3).permute(0, 1, 3, 2, 4, 5).reshape(B * P * P, 48).to(dt)
-        if rgb.dtype == torch.uint8:
-            scale = 2.0 / 255.0
-        elif rgb.is_floating_point():
-            scale = 2.0
-        else:
-            raise ValueError(f"rgb must be uint8 (0..255) or floating point (0..1), got {rgb.dtype}")
-        bp, Wp, Wd, Wt = cached(self, f"_rows_{scale}", list(self.parameters()), lambda: self._row_weights(scale))
+        x = rgb.reshape(B, P, 4, P, 4, 3).permute(0, 1, 3, 2, 4, 5).reshape(B * P * P, 48).to(self.patch.weight.dtype)
+        sources = (self.patch.weight, self.patch.bias, self.down.weight, self.point.weight)   # what _row_weights reads
+        bp, Wp, Wd, Wt = cached(self, f"_rows_{scale}", sources, lambda: self._row_weights(scale))
         h = torch.relu(torch.addmm(bp, x, Wp)).view(B, P, P, w)                    # channels-last
         h = torch.relu(F.conv2d(h.permute(0, 3, 1, 2), self.mix.weight, self.mix.bias, padding=1)
                        ).permute(0, 2, 3, 1) + h

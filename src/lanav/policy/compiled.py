@@ -38,12 +38,12 @@ class CompiledActCore:
     ``compile_seconds`` (the first call's time, compile included); ``error`` (why it fell back, or None).
     """
 
-    def __init__(self, policy: Any, *, mode: str | None = None):
+    def __init__(self, policy: Any):
         self.policy = policy
         self.status = "pending"
         self.compile_seconds = 0.0
         self.error: str | None = None
-        self._fn = torch.compile(policy.act_core, dynamic=False, mode=mode)
+        self._fn = torch.compile(policy.act_core, dynamic=False)
 
     def __call__(self, inputs, state, episode_start):
         if self.status == "compiled":
