@@ -43,6 +43,7 @@ def test_defaults_are_ovon_values():
     assert (c.ppo.critic_warmup_start, c.ppo.critic_update_start, c.ppo.actor_warmup_start, c.ppo.actor_update_start) == (
         500, 1000, 750, 1000)
     assert c.model.prev_action_dim == 32 and c.dagger.beta == 0.0 and c.dagger.expert == "teacher"
+    assert c.ppo.expert_coef == 0.0          # PPO alone, no DAgger term (OVON)
 
 
 def test_overrides_are_typed():
@@ -135,6 +136,8 @@ def test_dump_round_trips():
     ("model.d_model=30", ["divisible by num_heads"]),
     ("rollout.num_envs=0", ["'rollout.num_envs' must be >= 1"]),
     ("dagger.beta=1.5", ["'dagger.beta'", "[0, 1]"]),
+    ("ppo.expert_coef=-0.5", ["'ppo.expert_coef'", ">= 0", "got -0.5"]),
+    ("ppo.expert_coef=nan", ["'ppo.expert_coef'", "finite", "got nan"]),
     ("stages=[]", ["'stages'"]),
     ("model.image_encoder=siglip", ["'model.siglip_path'"]),
 ])

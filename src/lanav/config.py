@@ -23,6 +23,7 @@ sized for this machine. The presets, not the defaults, are what the README's num
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import types
 import typing
@@ -296,6 +297,10 @@ class PPOConfig:
     # embedding; its SigLIP encoders are frozen throughout). cpu also freezes its trainable CNN.
     frozen_modules: list[str] = field(default_factory=lambda: ["prev_action_embed"])
     reward: RewardConfig = field(default_factory=RewardConfig)
+    # not OVON's (0: off): + expert_coef x DAgger's loss on PPO's own rollouts, the expert (dagger.expert) labelling
+    # every state the policy reaches (beta = 0; DAgger's inflection weights). Keeps the fine-tuned policy near the
+    # teacher's search while PPO learns from the reward (lanav.train.ppo.ppo_update)
+    expert_coef: float = 0.0
 
 
 @dataclass
@@ -636,6 +641,8 @@ def validate_config(cfg: Config, check_schedule: bool = True) -> Config:
         raise ConfigError("config key 'stages' must name at least one stage ('dagger', 'ppo')")
     if not 0.0 <= cfg.dagger.perturb <= 1.0:
         raise ConfigError(f"config key 'dagger.perturb' must lie in [0, 1], got {cfg.dagger.perturb!r}")
+    if not (math.isfinite(cfg.ppo.expert_coef) and cfg.ppo.expert_coef >= 0.0):
+        raise ConfigError(f"config key 'ppo.expert_coef' must be a finite number >= 0 (0: off), got {cfg.ppo.expert_coef!r}")
     if not 0.0 <= cfg.dagger.beta <= 1.0:
         raise ConfigError(f"config key 'dagger.beta' must lie in [0, 1], got {cfg.dagger.beta!r}")
     if check_schedule:

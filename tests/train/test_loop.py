@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import socket
@@ -9,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 import torch.multiprocessing as mp
@@ -238,3 +240,42 @@ def test_dagger_init_from_starts_the_stage_from_a_checkpoint(tmp_path):
     # a missing one is refused before anything is built, naming the option
     with pytest.raises(FileNotFoundError, match=r"dagger.init_from=.*train the run it names first"):
         trainer(tmp_path / "none", "stages=[dagger]", f"dagger.init_from={tmp_path / 'missing'}")
+
+
+class CountingExpertEnv(CorridorVectorEnv):
+    """The corridor env, recording every expert query's labels."""
+
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        self.labels: list = []
+
+    def expert_action(self, kind: str = "teacher"):
+        out = super().expert_action(kind)
+        self.labels.append(out.copy())
+        return out
+
+
+@pytest.mark.parametrize("coef", [0.0, 0.5])
+def test_ppo_expert_coef_queries_the_expert_on_the_policys_own_states(tmp_path, coef):
+    """ppo.expert_coef > 0: PPO's rollouts store the expert's label of every step (the policy still drives);
+    0 (the default, OVON): PPO never queries the expert."""
+    envs = []
+
+    def make_counting_env(cfg, n, seed):
+        envs.append(CountingExpertEnv(n, length=5, max_steps=8, size=8, seed=seed))
+        return envs[-1]
+
+    t = Trainer(tiny_cfg("stages=[ppo]", f"ppo.expert_coef={coef}"), out_dir=tmp_path, make_env=make_counting_env,
+                make_policy=make_policy, evaluate=evaluate, stop_after_updates=2)
+    t.run()
+    t.close()
+    labels = envs[0].labels
+    if coef == 0.0:
+        assert labels == []
+        return
+    assert len(labels) == 2 * t.T       # one query per step of each rollout
+    assert torch.equal(t.buffer.expert, torch.as_tensor(np.stack(labels[-t.T:], 1)))
+    assert not torch.equal(t.buffer.actions, t.buffer.expert)   # the policy's samples were executed, not the labels
+    logged = [json.loads(l) for l in (tmp_path / "log.jsonl").read_text().splitlines()]
+    assert any("expert_nll" in r for r in logged if r["tag"] == "train_ppo")
+

@@ -56,7 +56,7 @@ class TinyActorCritic(nn.Module):
         logits, value = self.heads(inputs["x"], state0, episode_start)
         logp = torch.log_softmax(logits, -1)
         return SimpleNamespace(log_probs=logp.gather(-1, actions[..., None])[..., 0],
-                               entropy=-(logp.exp() * logp).sum(-1), values=value)
+                               entropy=-(logp.exp() * logp).sum(-1), values=value, logits=logits)
 
 
 def make_buffer(seed: int = 0, dtype: torch.dtype = torch.float64, scale: float = 1.0) -> RolloutBuffer:
@@ -209,6 +209,38 @@ def test_ppo_update_matches_reference(normalize, use_gae, k, epochs, clip_grad):
         sgd_step(ref, reference_ppo_loss(ref, buf, idx, adv, ret, cfg), 0.05, clip_grad)
     assert_same_params(ours, ref, "ppo_update")
     assert 0.0 < stats["clip_frac"] < 1.0, "the buffer should put some ratios outside the clip range"
+
+
+@pytest.mark.parametrize("expert_coef,inflection,k", [(0.5, 1.0, 1), (0.2, 3.5, 2)])
+def test_ppo_update_with_the_expert_term_matches_reference(expert_coef, inflection, k):
+    """ppo.expert_coef: PPO's loss + expert_coef x DAgger's loss (the EXPERT's labels, inflection-weighted, no
+    entropy term of its own) on the same minibatch; the executed actions still drive the PPO terms."""
+    buf = make_buffer(14)
+    ours, ref = TinyActorCritic(15), TinyActorCritic(15)
+    cfg = replace(PPOConfig(), num_mini_batch=k, normalize_advantage=False, entropy_coef=0.03)
+    adv, ret = reference_gae(buf, cfg.gamma, cfg.tau)
+    stats = ppo_update(ours, torch.optim.SGD(ours.parameters(), lr=0.05), buf, cfg, 0.0,
+                       generator=torch.Generator().manual_seed(3), expert_coef=expert_coef, inflection_coef=inflection)
+    for idx in minibatches(1, k, 3):
+        loss = (reference_ppo_loss(ref, buf, idx, adv, ret, cfg)
+                + expert_coef * reference_dagger_loss(ref, buf, idx, 0.0, inflection))
+        sgd_step(ref, loss, 0.05, 0.0)
+    assert_same_params(ours, ref, "ppo_update with the expert term")
+    # the term moved the weights (so the comparison above can fail), and its NLL is logged
+    plain = TinyActorCritic(15)
+    ppo_update(plain, torch.optim.SGD(plain.parameters(), lr=0.05), buf, cfg, 0.0,
+               generator=torch.Generator().manual_seed(3))
+    assert not torch.allclose(plain.pi.weight, ours.pi.weight)
+    assert stats["expert_nll"] > 0 and "expert_nll" not in ppo_update(
+        TinyActorCritic(15), torch.optim.SGD(ours.parameters(), lr=0.0), buf, cfg, 0.0,
+        generator=torch.Generator().manual_seed(3))
+
+
+@pytest.mark.parametrize("bad", [-0.1, float("nan"), float("inf")])
+def test_ppo_update_refuses_a_bad_expert_coef(bad):
+    with pytest.raises(ValueError, match=r"expert_coef must be a finite number >= 0, got"):
+        ppo_update(TinyActorCritic(0), torch.optim.SGD(TinyActorCritic(0).parameters(), lr=0.0), make_buffer(0),
+                   PPOConfig(), 0.0, expert_coef=bad)
 
 
 def test_ppo_update_first_loss_is_the_reference_loss():

@@ -7,6 +7,11 @@ Per minibatch the policy re-runs ``evaluate_actions`` over [rows, T] from the st
 (the backbone's chunked ``forward``, not its token loop), so the ratio at an untouched policy is
 exactly 1 (tested). Truncated episodes are treated as ended (no bootstrap from the final obs, which
 the auto-resetting env does not return), as habitat-baselines does.
+
+With ``expert_coef`` > 0 (config ``ppo.expert_coef``; not OVON's) the loss adds ``expert_coef`` x DAgger's
+loss (``lanav.train.dagger.dagger_loss``: the inflection-weighted -log pi(a_expert) over valid steps) on the
+same minibatch, from the logits the PPO terms use: the buffer's ``expert`` column must then hold the expert's
+labels of the states the policy itself reached (``Collector.collect(need_expert=True)``, beta = 0).
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ import torch
 from torch import Tensor
 
 from lanav.config import PPOConfig
+from lanav.train.dagger import dagger_loss, inflection_weights
 from lanav.train.update import minibatch_updates
 
 
@@ -73,11 +79,16 @@ def ppo_loss(new_log_prob: Tensor, old_log_prob: Tensor, adv: Tensor, new_value:
 
 def ppo_update(policy, optimizer: torch.optim.Optimizer, buffer, cfg: PPOConfig, max_grad_norm: float,
                autocast: bool = False, reduce_grads: Callable[[], None] | None = None,
-               generator: torch.Generator | None = None, timings: dict[str, float] | None = None) -> dict[str, float]:
+               generator: torch.Generator | None = None, timings: dict[str, float] | None = None,
+               expert_coef: float = 0.0, inflection_coef: float = 1.0) -> dict[str, float]:
     """``cfg.ppo_epoch`` passes over ``buffer`` in ``cfg.num_mini_batch`` minibatches of env rows.
 
     Without GAE (``use_gae`` False) the returns are the bootstrapped discounted returns (lambda = 1).
+    ``expert_coef`` > 0: + expert_coef x DAgger's loss on the buffer's expert labels (``inflection_coef``:
+    its inflection weight), logged as ``expert_nll``; the policy's ``evaluate_actions`` must return ``logits``.
     """
+    if not (expert_coef >= 0.0 and expert_coef < float("inf")):
+        raise ValueError(f"ppo_update: expert_coef must be a finite number >= 0, got {expert_coef!r}")
     lam = cfg.tau if cfg.use_gae else 1.0
     adv, ret = compute_gae(buffer.rewards, buffer.values, buffer.dones, cfg.gamma, lam)
     if cfg.normalize_advantage:
@@ -89,8 +100,17 @@ def ppo_update(policy, optimizer: torch.optim.Optimizer, buffer, cfg: PPOConfig,
             ev = policy.evaluate_actions(b["inputs"], b["actions"], b["state0"], b["episode_start"])
         log_prob, entropy, value = ev.log_probs, ev.entropy, ev.values
         dev = log_prob.device
-        return ppo_loss(log_prob.float(), b["log_probs"].to(dev).float(), adv[idx].to(dev).float(), value.float(),
-                        b["values"].to(dev).float(), ret[idx].to(dev).float(), entropy.float(), b["valid"].to(dev), cfg)
+        loss, parts = ppo_loss(log_prob.float(), b["log_probs"].to(dev).float(), adv[idx].to(dev).float(),
+                               value.float(), b["values"].to(dev).float(), ret[idx].to(dev).float(), entropy.float(),
+                               b["valid"].to(dev), cfg)
+        if expert_coef > 0.0:
+            expert = b["expert"].to(dev)
+            lp_expert = torch.log_softmax(ev.logits.float(), -1).gather(-1, expert[..., None]).squeeze(-1)
+            w = inflection_weights(expert, b["episode_start"].to(dev), inflection_coef)
+            bc, bc_parts = dagger_loss(lp_expert, entropy.float(), b["valid"].to(dev), 0.0, w)
+            loss = loss + expert_coef * bc
+            parts["expert_nll"] = bc_parts["nll"]
+        return loss, parts
 
     return minibatch_updates(buffer, loss_fn, optimizer, cfg.ppo_epoch, min(cfg.num_mini_batch, buffer.num_envs),
                              max_grad_norm, reduce_grads, generator, timings)

@@ -60,7 +60,7 @@ class ActorCritic(Protocol):
     def act(self, inputs, state: State, episode_start: Tensor, deterministic: bool = False): ...
     #  -> .action [N], .log_prob [N], .value [N], .state, .inputs (what to store)
     def evaluate_actions(self, inputs, actions: Tensor, state0: State, episode_start: Tensor): ...
-    #  -> .log_probs [B, T], .entropy [B, T], .values [B, T]
+    #  -> .log_probs [B, T], .entropy [B, T], .values [B, T] (.logits [B, T, A]: PPO with ppo.expert_coef > 0)
 
 
 @dataclass

@@ -327,9 +327,11 @@ class Trainer:
             self.replay.push(self.buffer)
             out["beta"] = beta
         else:
-            self.collector.collect(self.buffer, self.stats, need_expert=False)
+            # ppo.expert_coef > 0: the expert labels the states the policy reaches (beta = 0), for DAgger's loss term
+            self.collector.collect(self.buffer, self.stats, need_expert=cfg.ppo.expert_coef > 0)
             t1 = time.perf_counter()
-            out = ppo_update(self.policy, opt, self.buffer, cfg.ppo, cfg.optim.max_grad_norm, **common)
+            out = ppo_update(self.policy, opt, self.buffer, cfg.ppo, cfg.optim.max_grad_norm, **common,
+                             expert_coef=cfg.ppo.expert_coef, inflection_coef=cfg.dagger.inflection_weight)
             out["reward"] = float(self.buffer.rewards.mean())
         t2 = time.perf_counter()
         self.timings["collect"] = self.timings.get("collect", 0.0) + (t1 - t0)
