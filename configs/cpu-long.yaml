@@ -28,6 +28,7 @@ ppo:
   # (and the curriculum from the main job trained with it) seeds 0 / 1 / 2: 12.4 / 17.6 / 12.4 % = 14.1 +- 3.0 %, 2.5 +- 0.6 %
   # beyond 15 m (README "Long episodes (cpu-long)")
   # (+ an exploration reward, ppo.reward.coverage=0.1 per new 1 m cell, 3 seeds: 12.7 +- 1.4 %, no gain: off here)
+  # (+ the teacher's DAgger loss on PPO's rollouts, ppo.expert_coef=0.2, 3 seeds: training SR -3.7 +- 0.8 points at 1.2M, stopped)
   reward:
     kind: progress
 eval:
