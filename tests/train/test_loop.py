@@ -278,4 +278,3 @@ def test_ppo_expert_coef_queries_the_expert_on_the_policys_own_states(tmp_path, 
     assert not torch.equal(t.buffer.actions, t.buffer.expert)   # the policy's samples were executed, not the labels
     logged = [json.loads(l) for l in (tmp_path / "log.jsonl").read_text().splitlines()]
     assert any("expert_nll" in r for r in logged if r["tag"] == "train_ppo")
-

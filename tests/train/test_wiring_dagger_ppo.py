@@ -231,16 +231,18 @@ def test_ppo_update_with_the_expert_term_matches_reference(expert_coef, inflecti
     ppo_update(plain, torch.optim.SGD(plain.parameters(), lr=0.05), buf, cfg, 0.0,
                generator=torch.Generator().manual_seed(3))
     assert not torch.allclose(plain.pi.weight, ours.pi.weight)
-    assert stats["expert_nll"] > 0 and "expert_nll" not in ppo_update(
-        TinyActorCritic(15), torch.optim.SGD(ours.parameters(), lr=0.0), buf, cfg, 0.0,
-        generator=torch.Generator().manual_seed(3))
+    off = TinyActorCritic(15)
+    off_stats = ppo_update(off, torch.optim.SGD(off.parameters(), lr=0.0), buf, cfg, 0.0,
+                           generator=torch.Generator().manual_seed(3))
+    assert stats["expert_nll"] > 0 and "expert_nll" not in off_stats
 
 
 @pytest.mark.parametrize("bad", [-0.1, float("nan"), float("inf")])
 def test_ppo_update_refuses_a_bad_expert_coef(bad):
+    model = TinyActorCritic(0)
     with pytest.raises(ValueError, match=r"expert_coef must be a finite number >= 0, got"):
-        ppo_update(TinyActorCritic(0), torch.optim.SGD(TinyActorCritic(0).parameters(), lr=0.0), make_buffer(0),
-                   PPOConfig(), 0.0, expert_coef=bad)
+        ppo_update(model, torch.optim.SGD(model.parameters(), lr=0.0), make_buffer(0), PPOConfig(), 0.0,
+                   expert_coef=bad)
 
 
 def test_ppo_update_first_loss_is_the_reference_loss():

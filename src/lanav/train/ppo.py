@@ -16,6 +16,7 @@ labels of the states the policy itself reached (``Collector.collect(need_expert=
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import torch
@@ -87,7 +88,7 @@ def ppo_update(policy, optimizer: torch.optim.Optimizer, buffer, cfg: PPOConfig,
     ``expert_coef`` > 0: + expert_coef x DAgger's loss on the buffer's expert labels (``inflection_coef``:
     its inflection weight), logged as ``expert_nll``; the policy's ``evaluate_actions`` must return ``logits``.
     """
-    if not (expert_coef >= 0.0 and expert_coef < float("inf")):
+    if not (math.isfinite(expert_coef) and expert_coef >= 0.0):
         raise ValueError(f"ppo_update: expert_coef must be a finite number >= 0, got {expert_coef!r}")
     lam = cfg.tau if cfg.use_gae else 1.0
     adv, ret = compute_gae(buffer.rewards, buffer.values, buffer.dones, cfg.gamma, lam)
