@@ -47,17 +47,18 @@ import torch
 # --fake-env uses the tests' corridor env (tests/fakes/corridor.py): the repo root goes on the path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+# case -> (preset, overrides)
 CASES = {
-    "cpu": [],
+    "cpu": ("cpu", []),
     # the cpu preset before issue 11: the trainable goal-conditioned CNN run again in every update
-    "cpu_cnn": ["model.image_encoder=cnn", "model.cnn.goal_film=true"],
-    # the cpu-long preset's stages (configs/cpu-long.yaml): OVON's 1-30 m episodes, l = 64, the exploring teacher
-    "cpu_long": ["model.context_length=64", "data.max_start_distance=null", "dagger.expert=teacher",
-                 "dagger.beta_decay=0.99"],
-    "paper_l100": ["model.d_model=512", "model.n_layers=4", "rollout.num_envs=32", "model.context_length=100",
-                   "model.cnn.out_dim=256", "model.cnn.channels=[32, 64, 64]"],
-    "paper_l500": ["model.d_model=512", "model.n_layers=4", "rollout.num_envs=32", "model.context_length=500",
-                   "model.cnn.out_dim=256", "model.cnn.channels=[32, 64, 64]"],
+    "cpu_cnn": ("cpu", ["model.image_encoder=cnn", "model.cnn.goal_film=true"]),
+    # the cpu-long preset as it is (configs/cpu-long.yaml: OVON's 1-30 m episodes, l = 64, the exploring teacher),
+    # from fresh weights instead of its curriculum's start (dagger.init_from: runs/cpu): the speed is the same
+    "cpu_long": ("cpu-long", ["dagger.init_from=null"]),
+    "paper_l100": ("cpu", ["model.d_model=512", "model.n_layers=4", "rollout.num_envs=32", "model.context_length=100",
+                           "model.cnn.out_dim=256", "model.cnn.channels=[32, 64, 64]"]),
+    "paper_l500": ("cpu", ["model.d_model=512", "model.n_layers=4", "rollout.num_envs=32", "model.context_length=500",
+                           "model.cnn.out_dim=256", "model.cnn.channels=[32, 64, 64]"]),
 }
 PHASES = ("sim", "expert", "encoders", "act", "store", "forward", "backward", "allreduce", "optimizer")
 
@@ -106,7 +107,7 @@ def warm_trainer(tr, warm_fields: bool = True) -> dict:
 
 def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: int, fake_env: bool,
              bf16: bool, backbone: str, warm_fields: bool = True, cpu_kernel: str = "auto",
-             compile_act: bool | None = None) -> dict:
+             compile_act: bool | None = None, preset: str = "cpu") -> dict:
     from lanav import ops
     from lanav.config import load_config
     from lanav.train.trainer import Trainer
@@ -116,7 +117,7 @@ def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: 
     extra = [f"model.backbone={backbone}", f"stages=[{stage}]", f"bf16={str(bf16).lower()}"] + BENCH_OVERRIDES
     if compile_act is not None:   # None: the case's own setting
         extra.append(f"rollout.compile_act={str(compile_act).lower()}")
-    cfg = load_config("cpu", overrides + extra)
+    cfg = load_config(preset, overrides + extra)
     with tempfile.TemporaryDirectory() as out:
         tr = Trainer(cfg, out_dir=out, **env_kwargs(fake_env))
         fields = warm_trainer(tr, warm_fields)
@@ -136,7 +137,7 @@ def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: 
     t = dict(tr.collector.timings)
     t.update({k: tr.timings.get(k, 0.0) for k in ("forward", "backward", "allreduce", "optimizer")})
     steps = updates * tr.steps_per_update
-    row = {"case": name, "stage": stage, "backbone": backbone, "bf16": bf16, "num_envs": tr.N, "rollout_length": tr.T,
+    row = {"case": name, "preset": preset, "stage": stage, "backbone": backbone, "bf16": bf16, "num_envs": tr.N, "rollout_length": tr.T,
            "d_model": cfg.model.d_model, "n_layers": cfg.model.n_layers, "resolution": f"{cfg.sim.width}x{cfg.sim.height}",
            "updates": updates, "env_steps": steps, "seconds": total, "steps_per_s": steps / total,
            "cpu_seconds": cpu, "steps_per_cpu_s": steps / cpu, "cpu_kernel": cpu_kernel,
@@ -149,14 +150,14 @@ def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: 
     return row
 
 
-def bf16_curve(updates: int, fake_env: bool, backbone: str, overrides: list[str]) -> dict:
+def bf16_curve(updates: int, fake_env: bool, backbone: str, overrides: list[str], preset: str = "cpu") -> dict:
     """DAgger from one seed twice, fp32 and bf16 autocast: the per-update loss curves and the speed."""
     from lanav.config import load_config
     from lanav.train.trainer import Trainer
 
     out: dict = {}
     for bf16 in (False, True):
-        cfg = load_config("cpu", overrides + [f"model.backbone={backbone}", "stages=[dagger]", "eval.interval_steps=0",
+        cfg = load_config(preset, overrides + [f"model.backbone={backbone}", "stages=[dagger]", "eval.interval_steps=0",
                                               "checkpoint.interval_steps=0", "logging.tensorboard=false",
                                               "logging.progress=false", f"bf16={str(bf16).lower()}",
                                               "dagger.total_steps=1000000000"])
@@ -223,7 +224,7 @@ def main(argv=None) -> int:
                     help="run every (case, stage, kernel, compile-act) this many times, interleaved")
     ap.add_argument("--json", default="benchmarks/bench_train.json")
     ap.add_argument("--bf16-curve", type=int, default=0, metavar="UPDATES",
-                    help="instead: DAgger fp32 vs bf16 for this many updates (cpu preset), loss curves + speed-up")
+                    help="instead: DAgger fp32 vs bf16 for this many updates (the first case), loss curves + speed-up")
     args = ap.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -232,7 +233,8 @@ def main(argv=None) -> int:
 
         default_dataset()  # generate outside the timing
     if args.bf16_curve:
-        res = bf16_curve(args.bf16_curve, args.fake_env, args.backbone, CASES[args.cases[0]])
+        preset, ov = CASES[args.cases[0]]
+        res = bf16_curve(args.bf16_curve, args.fake_env, args.backbone, ov, preset=preset)
         for k in ("fp32", "bf16"):
             print(f"{k}: nll " + " ".join(f"{v:.3f}" for v in res[k]["nll"]) + f"  ({res[k]['seconds']:.1f}s)")
         print(f"max |nll_fp32 - nll_bf16| = {res['max_abs_diff']:.4f}, mean {res['mean_abs_diff']:.4f}; "
@@ -248,10 +250,11 @@ def main(argv=None) -> int:
                                                            args.cpu_kernels, args.compile_act):
                 print(f"... {name} {stage} bf16={bf16} cpu kernel {kernel} compile-act {comp}", file=sys.stderr,
                       flush=True)
-                ov = CASES[name] + ([f"rollout.num_envs={args.envs}"] if args.envs else [])
+                preset, ov = CASES[name]
+                ov = ov + ([f"rollout.num_envs={args.envs}"] if args.envs else [])
                 rows.append(run_case(name, ov, stage, args.updates, args.warmup, args.fake_env, bf16, args.backbone,
                                      warm_fields=not args.cold_fields, cpu_kernel=kernel,
-                                     compile_act={"case": None, "on": True, "off": False}[comp]))
+                                     compile_act={"case": None, "on": True, "off": False}[comp], preset=preset))
                 fw = rows[-1]["field_warmup"]
                 if fw["fields"]:
                     print(f"    (goal fields precomputed outside the timing: {fw['fields']} in {fw['seconds']:.1f} s, "

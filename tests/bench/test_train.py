@@ -45,3 +45,18 @@ def test_goal_field_warmup_leaves_no_misses_for_the_run(tmp_path):
     for _ in range(30):                                          # 5-step episodes: several resets per env
         env.step(np.full(4, 1))
     assert GOAL_FIELDS.computed == before
+
+
+def test_every_case_loads_and_cpu_long_is_the_preset_as_it_is():
+    from lanav.config import load_config
+
+    cases = _bench().CASES
+    for name, (preset, overrides) in cases.items():
+        load_config(preset, overrides)
+    preset, overrides = cases["cpu_long"]
+    got, want = load_config(preset, overrides), load_config("cpu-long")
+    assert got.dagger.init_from is None                      # fresh weights: no curriculum start needed
+    for section in ("model", "rollout", "ppo", "sim", "data"):
+        assert getattr(got, section) == getattr(want, section), section
+    assert (got.dagger.expert, got.dagger.beta_decay, got.dagger.total_steps) == (
+        want.dagger.expert, want.dagger.beta_decay, want.dagger.total_steps)
