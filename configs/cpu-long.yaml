@@ -31,6 +31,7 @@ ppo:
   # beyond 15 m (README "Long episodes (cpu-long)")
   # (+ an exploration reward, ppo.reward.coverage=0.1 per new 1 m cell, 3 seeds: 12.7 +- 1.4 %, no gain: off here)
   # (+ the teacher's DAgger loss on PPO's rollouts, ppo.expert_coef=0.2, 3 seeds: training SR -3.7 +- 0.8 points at 1.2M, stopped)
+  # (ppo.linear_lr_decay=true, 3 seeds bitwise paired with the constant lr: 11.1 +- 1.2 % SR, paired -1.8 +- 0.6 points: off here)
   reward:
     kind: progress
 eval:
