@@ -137,7 +137,8 @@ def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: 
     t = dict(tr.collector.timings)
     t.update({k: tr.timings.get(k, 0.0) for k in ("forward", "backward", "allreduce", "optimizer")})
     steps = updates * tr.steps_per_update
-    row = {"case": name, "preset": preset, "stage": stage, "backbone": backbone, "bf16": bf16, "num_envs": tr.N, "rollout_length": tr.T,
+    row = {"case": name, "preset": preset, "stage": stage, "backbone": backbone, "bf16": bf16, "num_envs": tr.N,
+           "rollout_length": tr.T,
            "d_model": cfg.model.d_model, "n_layers": cfg.model.n_layers, "resolution": f"{cfg.sim.width}x{cfg.sim.height}",
            "updates": updates, "env_steps": steps, "seconds": total, "steps_per_s": steps / total,
            "cpu_seconds": cpu, "steps_per_cpu_s": steps / cpu, "cpu_kernel": cpu_kernel,
