@@ -105,9 +105,9 @@ def warm_trainer(tr, warm_fields: bool = True) -> dict:
     return warm_goal_fields(ds) if warm_fields and ds is not None else {"fields": 0, "seconds": 0.0}
 
 
-def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: int, fake_env: bool,
+def run_case(name: str, preset: str, overrides: list[str], stage: str, updates: int, warmup: int, fake_env: bool,
              bf16: bool, backbone: str, warm_fields: bool = True, cpu_kernel: str = "auto",
-             compile_act: bool | None = None, preset: str = "cpu") -> dict:
+             compile_act: bool | None = None) -> dict:
     from lanav import ops
     from lanav.config import load_config
     from lanav.train.trainer import Trainer
@@ -151,7 +151,7 @@ def run_case(name: str, overrides: list[str], stage: str, updates: int, warmup: 
     return row
 
 
-def bf16_curve(updates: int, fake_env: bool, backbone: str, overrides: list[str], preset: str = "cpu") -> dict:
+def bf16_curve(updates: int, fake_env: bool, backbone: str, preset: str, overrides: list[str]) -> dict:
     """DAgger from one seed twice, fp32 and bf16 autocast: the per-update loss curves and the speed."""
     from lanav.config import load_config
     from lanav.train.trainer import Trainer
@@ -234,8 +234,7 @@ def main(argv=None) -> int:
 
         default_dataset()  # generate outside the timing
     if args.bf16_curve:
-        preset, ov = CASES[args.cases[0]]
-        res = bf16_curve(args.bf16_curve, args.fake_env, args.backbone, ov, preset=preset)
+        res = bf16_curve(args.bf16_curve, args.fake_env, args.backbone, *CASES[args.cases[0]])
         for k in ("fp32", "bf16"):
             print(f"{k}: nll " + " ".join(f"{v:.3f}" for v in res[k]["nll"]) + f"  ({res[k]['seconds']:.1f}s)")
         print(f"max |nll_fp32 - nll_bf16| = {res['max_abs_diff']:.4f}, mean {res['mean_abs_diff']:.4f}; "
@@ -253,9 +252,9 @@ def main(argv=None) -> int:
                       flush=True)
                 preset, ov = CASES[name]
                 ov = ov + ([f"rollout.num_envs={args.envs}"] if args.envs else [])
-                rows.append(run_case(name, ov, stage, args.updates, args.warmup, args.fake_env, bf16, args.backbone,
-                                     warm_fields=not args.cold_fields, cpu_kernel=kernel,
-                                     compile_act={"case": None, "on": True, "off": False}[comp], preset=preset))
+                rows.append(run_case(name, preset, ov, stage, args.updates, args.warmup, args.fake_env, bf16,
+                                     args.backbone, warm_fields=not args.cold_fields, cpu_kernel=kernel,
+                                     compile_act={"case": None, "on": True, "off": False}[comp]))
                 fw = rows[-1]["field_warmup"]
                 if fw["fields"]:
                     print(f"    (goal fields precomputed outside the timing: {fw['fields']} in {fw['seconds']:.1f} s, "
