@@ -1,7 +1,7 @@
 # OVON-length episodes on a CPU (issue 11 part 5): the cpu preset's policy, encoders and camera on the
 # embedded benchmark's full 1-30 m episodes (OVON's range). A curriculum of two runs:
 #     lanav train --preset cpu          # short 1-3 m episodes, writes runs/cpu (~8 min)
-#     lanav train --preset cpu-long     # starts from runs/cpu (~37 min of training CPU on a 2-core AMD EPYC)
+#     lanav train --preset cpu-long     # starts from runs/cpu (~37-46 min of training CPU on a 2-core AMD EPYC)
 # then DAgger with OVON's exploring teacher (it explores a privileged top-down map until the goal is
 # revealed, then heads for it), then PPO fine-tuning with the progress-shaped reward. Results, what was
 # tried, learning curves and where it fails: README "Long episodes (cpu-long)".
