@@ -92,8 +92,9 @@ def _escape_kernel(nav_u8, nav, cells, obj, field, targets, cell, x, z, heading,
     for k in range(-n + 1, n + 1):
         a = heading + k * turn
         h = math.atan2(math.sin(a), math.cos(a))
-        x2, z2, _, _, _ = _step_one(nav_u8, 0, nz, nx, cell, x, z, h, tilt, MOVE_FORWARD, forward_step, turn,
-                                    tilt_step, max_tilt, sliding)
+        # (np.int64: constant arguments would compile a second, literal-typed copy of _step_one)
+        x2, z2, _, _, _ = _step_one(nav_u8, np.int64(0), nz, nx, cell, x, z, h, tilt, np.int64(MOVE_FORWARD),
+                                    forward_step, turn, tilt_step, max_tilt, sliding)
         if math.hypot(x2 - x, z2 - z) < 0.5 * forward_step:
             continue
         score = _sample(nav, cells, obj, field, targets, cell, x2, z2, exact_radius) + 0.05 * abs(k)

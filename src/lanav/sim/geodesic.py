@@ -150,8 +150,12 @@ def _free_mask_segment(cells, object_index, heights, bottoms, ignore_object, at_
 
 @nb.njit(cache=True)
 def _grow(buckets):
+    """The bucket array with twice the columns, the old ones copied (element by element: a slice assignment
+    would compile numba's shape-mismatch error path, ~4 s of a cold compile, for shapes that always agree)."""
     nb_ = np.empty((buckets.shape[0], buckets.shape[1] * 2), buckets.dtype)
-    nb_[:, : buckets.shape[1]] = buckets
+    for i in range(buckets.shape[0]):
+        for j in range(buckets.shape[1]):
+            nb_[i, j] = buckets[i, j]
     return nb_
 
 

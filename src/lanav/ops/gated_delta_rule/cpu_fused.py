@@ -38,6 +38,15 @@ CHECKPOINT_CHUNK = 16
 _FASTMATH = {"reassoc", "contract", "nsz"}   # vectorised sums and FMAs; no finite-math assumptions
 
 
+@nb.njit(cache=True)
+def _copy_kv(dst, src):  # pragma: no cover - compiled
+    """dst[:, :] = src for two K x V arrays, element by element: an array assignment would compile numba's
+    shape-mismatch error path (string formatting: ~5 s of a cold compile) for shapes that always agree here."""
+    for i in range(dst.shape[0]):
+        for j in range(dst.shape[1]):
+            dst[i, j] = src[i, j]
+
+
 @nb.njit(cache=True, fastmath=_FASTMATH)
 def _forward(q, k, v, g, beta, start, S0, scale, C, o, kept, final, R):  # pragma: no cover - compiled
     B, T, H, K = q.shape
@@ -49,10 +58,10 @@ def _forward(q, k, v, g, beta, start, S0, scale, C, o, kept, final, R):  # pragm
     ov = np.empty(V, q.dtype)
     for b in range(B):
         for h in range(H):
-            S[:, :] = S0[b, h]
+            _copy_kv(S, S0[b, h])
             for t in range(T):
                 if t % C == 0:
-                    kept[b, h, t // C] = S
+                    _copy_kv(kept[b, h, t // C], S)
                 a = zero if start[b, t] else np.exp(g[b, t, h])
                 pred[:] = zero
                 for i in range(K):
@@ -74,8 +83,9 @@ def _forward(q, k, v, g, beta, start, S0, scale, C, o, kept, final, R):  # pragm
                         s = S[i, j] + ki * u[j]
                         S[i, j] = s
                         ov[j] += s * qi
-                o[b, t, h] = ov
-            final[b, h] = S
+                for j in range(V):
+                    o[b, t, h, j] = ov[j]
+            _copy_kv(final[b, h], S)
 
 
 @nb.njit(cache=True, fastmath=_FASTMATH)
@@ -96,13 +106,13 @@ def _backward(q, k, v, g, beta, start, scale, C, kept, Rf, do, dfinal,
     N = kept.shape[2]
     for b in range(B):
         for h in range(H):
-            dS[:, :] = dfinal[b, h]
+            _copy_kv(dS, dfinal[b, h])
             for c in range(N - 1, -1, -1):
                 t0 = c * C
                 t1 = min(T, t0 + C)
                 # the chunk's entering states P_t from its kept state (r_t was kept by the forward); the state after
                 # the chunk's last token is not needed
-                S[:, :] = kept[b, h, c]
+                _copy_kv(S, kept[b, h, c])
                 for t in range(t0, t1):
                     n = t - t0
                     if start[b, t]:
@@ -112,7 +122,7 @@ def _backward(q, k, v, g, beta, start, scale, C, kept, Rf, do, dfinal,
                         R[n, j] = Rf[b, t, h, j]
                         U[n, j] = bt * R[n, j]
                     if t == t1 - 1:
-                        P[n] = S
+                        _copy_kv(P[n], S)
                         break
                     a = np.exp(g[b, t, h])
                     for i in range(K):
@@ -162,7 +172,7 @@ def _backward(q, k, v, g, beta, start, scale, C, kept, Rf, do, dfinal,
                             dS[i, j] = ka * dsd                    # dL/dS_{t-1}
                         dk[b, t, h, i] += a * acc_k
                     dg[b, t, h] = da * a
-            dS0[b, h] = dS
+            _copy_kv(dS0[b, h], dS)
 
 
 def _np(x: Tensor) -> np.ndarray:
