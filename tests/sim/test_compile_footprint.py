@@ -42,9 +42,9 @@ _PROBE = textwrap.dedent("""
     home = random_home(1)
     Renderer(SimConfig(width=16, height=12)).render([home] * 3, [AgentState(2.0, 2.0, 0.3, 0.0)] * 3)
     nav = home.navigable
-    _escape_kernel(nav.astype(np.uint8).ravel(), nav, home.cells, home.object_index, np.zeros(nav.shape), np.zeros((1, 2)),
-                   float(home.cell_size), 2.0, 2.0, 0.3, 0.0, math.radians(30), 6, 0.25, math.radians(30),
-                   math.radians(30), True, 1.0)
+    _escape_kernel(nav.astype(np.uint8).ravel(), nav, home.cells, home.object_index, np.zeros(nav.shape),
+                   np.zeros((1, 2)), float(home.cell_size), 2.0, 2.0, 0.3, 0.0, math.radians(30), 6, 0.25,
+                   math.radians(30), math.radians(30), True, 1.0)
     print(json.dumps({"render_env": [str(s) for s in render._render_env.signatures],
                       "step_one": [str(s) for s in agent._step_one.signatures]}))
 """)

@@ -763,8 +763,8 @@ def render_flat(kind, top, bottom, mat, floor_mat, rgb1, rgb2, rgb1u, rgb2u, pat
     for n in nb.prange(N):
         # np.int64(n): numba types the parallel loop's index uint64 in the gufunc it builds and int64 before;
         # without the cast the large per-env function is compiled for both (~7 s more of a cold compile)
-        _render_env(np.int64(n), P, kind, top, bottom, mat, floor_mat, rgb1, rgb2, rgb1u, rgb2u, pattern, home_off, home_nz,
-                    home_nx, home_cell, home_wall, env_home, env_x, env_z, env_sin, env_cos, env_table, cam_h,
+        _render_env(np.int64(n), P, kind, top, bottom, mat, floor_mat, rgb1, rgb2, rgb1u, rgb2u, pattern, home_off,
+                    home_nz, home_nx, home_cell, home_wall, env_home, env_x, env_z, env_sin, env_cos, env_table, cam_h,
                     tab_fan_off, fan_sin, fan_cos, fan_ptr, pix, pix_te, pix_inv_te, pix_inv_hn, pix_tfloor,
                     pix_floor_s16, pix_ceil_rgb, max_fans, rgb, depth, want_depth, mask, active, ceil_rgb, void_rgb,
                     shade_k, period)
