@@ -19,6 +19,8 @@ dagger:
   total_steps: 300000
   expert: teacher
   beta_decay: 0.98             # 2,048 env steps per update: beta ~0.05 at the end of the stage (147 updates)
+  # (OVON's beta = 0, 3 seeds paired: DAgger-end training SR -8.3 +- 2.0 points, PPO's first 1M -2.9 +- 0.8, one
+  # seed's PPO never found a goal; stopped, README "Long episodes": the teacher drives at first here)
 ppo:
   # 1.2M steps gave 11.3 % SR (seed 0), the same run continued to 3M 17.0 % (README "Long episodes")
   total_steps: 3000000
