@@ -4,8 +4,10 @@ A fresh clone (or a new ``lanav.sim`` source hash) compiles every kernel at firs
 time. Three things doubled that work and are kept out: the renderer's per-env function compiled for the
 parallel loop's index as int64 and as uint64, the teacher's escape search calling ``_step_one`` with constant
 (literal-typed) arguments, and array-to-slice assignments in the kernels, each of which compiles numba's
-shape-mismatch error path (string formatting, seconds a kernel). The slow test compiles them in a fresh
-interpreter with an empty cache folder (~30 s); the fast ones check the rewritten copies' results.
+shape-mismatch error path (string formatting, seconds a kernel). The slow test compiles the renderer and the
+escape search in a fresh interpreter with an empty cache folder (~20 s) and checks their signatures (the slice
+assignments' error path is not visible to a cheap check: benchmarks/bench_cold_start.py measures the whole); the
+fast one checks ``_grow``'s rewritten copy.
 """
 
 from __future__ import annotations
