@@ -2,21 +2,17 @@
 source tree, alternating the trees, and reports cold - warm; a run that fails or prints no timing line is an error
 (the real runs, ~1.5 min each, are the benchmark's, not the suite's)."""
 
-import importlib.util
 import json
 import subprocess
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.bench.loader import load_benchmark
+
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("bench_cold_start", ROOT / "benchmarks" / "bench_cold_start.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_benchmark("bench_cold_start")
 
 
 class _FakeTrain:

@@ -2,25 +2,19 @@
 vs fla's naive recurrence per episode segment and a float64 reference, a tiny WSLA bf16 training step, tiny
 random-weight SigLIP towers). The GPU run itself has not happened in this project (see the README)."""
 
-import importlib.util
 import json
 import math
-import sys
-from pathlib import Path
 
 import pytest
 import torch
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.bench.loader import load_benchmark
+
 
 
 @pytest.fixture(scope="module")
 def gc():
-    spec = importlib.util.spec_from_file_location("gpu_check", ROOT / "benchmarks" / "gpu_check.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod   # its dataclasses look their module up there
-    spec.loader.exec_module(mod)
-    return mod
+    return load_benchmark("gpu_check")
 
 
 def test_rel_err_compare_and_tolerances(gc):

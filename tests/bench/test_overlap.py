@@ -1,16 +1,13 @@
 """benchmarks/bench_overlap.py: the fake-env smoke path runs both ways for both stages and writes its rows."""
 
-import importlib.util
 import json
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.bench.loader import load_benchmark
+
 
 
 def test_fake_env_smoke_writes_rows(tmp_path):
-    spec = importlib.util.spec_from_file_location("bench_overlap", ROOT / "benchmarks" / "bench_overlap.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_benchmark("bench_overlap")
     path = tmp_path / "o.json"
     assert mod.main(["--fake-env", "--envs", "4", "--updates", "1", "--json", str(path)]) == 0
     rows = json.loads(path.read_text())["rows"]

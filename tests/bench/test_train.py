@@ -1,20 +1,16 @@
 """benchmarks/bench_train.py: the fake-env smoke path writes its rows, and the goal-field warm-up
 covers every field a training env then needs (so the timed updates see no first-use misses)."""
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.bench.loader import load_benchmark
+
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("bench_train", ROOT / "benchmarks" / "bench_train.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_benchmark("bench_train")
 
 
 def test_fake_env_smoke_writes_rows(tmp_path):
